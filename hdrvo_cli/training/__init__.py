@@ -1,0 +1,1 @@
+"""Training the enhancement networks: losses, the augment-manifest dataset, the stage loop."""
