@@ -1,0 +1,1 @@
+"""Visual-odometry evaluation: front-end metrics, trajectories, ATE, external VO runs."""
