@@ -1,0 +1,238 @@
+"""gradstats: per-frame metrics, two-sequence gain, heatmaps, plot, CSV/JSON, the command."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from rich.console import Console
+
+from hdrvo_cli.errors import HdrvoError
+from hdrvo_cli.gradients import gradient_information, shim_gradient_information
+from hdrvo_cli.gradstats import (
+    GainMeter,
+    difference_heatmap,
+    mean_gain,
+    measure,
+    plot_stats,
+    render_tables,
+    write_atomic,
+)
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _euroc(euroc_dir: Path, count: int = 6) -> list[tuple[str, np.ndarray]]:
+    files = sorted((euroc_dir / "cam0" / "data").glob("*.png"))[:count]
+    return [(f.name, cv2.imread(str(f), 0).astype(np.float32) / 255) for f in files]
+
+
+def _darkened(frames: list[tuple[str, np.ndarray]], factor: float = 0.5):
+    """The frames scaled by ``factor`` and re-quantized to 8 bits, as a darker camera would."""
+    return [(n, np.rint(im * 255 * factor).astype(np.float32) / 255) for n, im in frames]
+
+
+def _jet(level: int) -> tuple[int, int, int]:
+    """OpenCV's jet colour of one 8-bit level, as RGB."""
+    bgr = cv2.applyColorMap(np.array([[level]], dtype=np.uint8), cv2.COLORMAP_JET)[0, 0]
+    return int(bgr[2]), int(bgr[1]), int(bgr[0])
+
+
+# --- measuring ---------------------------------------------------------------------------
+
+
+def test_single_sequence_values_and_summary(euroc_dir: Path) -> None:
+    frames = _euroc(euroc_dir)
+    stats = measure(frames, sources=("cam0",))
+    expected = [gradient_information(im) for _, im in frames]
+    assert [r.value for r in stats.rows] == pytest.approx(expected)
+    assert [r.name for r in stats.rows] == [n for n, _ in frames]
+    assert stats.columns() == ["paper_in"]
+    summary = stats.summary()["paper_in"]
+    assert summary["mean"] == pytest.approx(np.mean(expected))
+    assert summary["median"] == pytest.approx(np.median(expected))
+    assert summary["min"] == min(expected) and summary["max"] == max(expected)
+
+
+def test_metric_options_reach_the_metric(euroc_dir: Path) -> None:
+    frames = _euroc(euroc_dir, 2)
+    stats = measure(frames, metric="shim", params={"delta": 0.11, "lam": 10.0})
+    assert stats.params == {"delta": 0.11, "lam": 10.0}
+    assert stats.rows[0].value == pytest.approx(shim_gradient_information(frames[0][1], 0.11, 10))
+
+
+def test_gain_against_darkened_copy(euroc_dir: Path) -> None:
+    """Halving intensities divides g(y) by 4: the gain of the darkened copy is about 0.25."""
+    frames = _euroc(euroc_dir)
+    dark = _darkened(frames)
+    stats = measure(frames, dark, sources=("cam0", "dark"))
+    assert stats.compared and stats.columns() == ["paper_in", "paper_other", "ratio", "diff"]
+    for row, (_, image) in zip(stats.rows, dark, strict=True):
+        assert row.other == pytest.approx(gradient_information(image))
+        assert row.ratio == pytest.approx(0.25, rel=0.03)
+        assert row.diff == pytest.approx(row.other - row.value) and row.diff < 0
+    assert stats.summary()["ratio"]["mean"] == pytest.approx(0.25, rel=0.03)
+    # the reverse comparison is a gain of about 4
+    reverse = measure(dark, frames)
+    assert reverse.mean_gain() == pytest.approx(4.0, rel=0.03)
+
+
+@pytest.mark.parametrize("metric", ["shim", "zhang"])
+def test_gain_direction_for_other_metrics(euroc_dir: Path, metric: str) -> None:
+    frames = _euroc(euroc_dir, 3)
+    stats = measure(frames, _darkened(frames, 0.3), metric=metric)
+    assert all(r.ratio < 1.0 for r in stats.rows)
+
+
+@pytest.mark.parametrize(("n_in", "n_other", "shorter"), [(4, 3, "OTHER"), (3, 4, "IN")])
+def test_mismatched_lengths_raise(euroc_dir: Path, n_in: int, n_other: int, shorter: str) -> None:
+    frames = _euroc(euroc_dir, 4)
+    with pytest.raises(HdrvoError, match=f"{shorter} ends after 3 frames.*same frame count"):
+        measure(frames[:n_in], frames[:n_other], sources=("IN", "OTHER"))
+
+
+def test_mismatched_sizes_raise(euroc_dir: Path) -> None:
+    frames = _euroc(euroc_dir, 2)
+    small = [(n, cv2.resize(im, (376, 240))) for n, im in frames]
+    with pytest.raises(HdrvoError, match="differs in size"):
+        measure(frames, small)
+
+
+def test_empty_sequence_raises() -> None:
+    with pytest.raises(HdrvoError, match="no frames"):
+        measure([], sources=("empty/",))
+
+
+def test_zero_gradient_input_has_no_ratio() -> None:
+    flat = np.full((8, 8), 0.5, dtype=np.float32)
+    edge = flat.copy()
+    edge[:, 4:] = 1.0
+    stats = measure([("a", flat), ("b", edge)], [("a", edge), ("b", edge)])
+    assert stats.rows[0].ratio is None and stats.rows[1].ratio == pytest.approx(1.0)
+    assert stats.summary()["ratio"]["mean"] == pytest.approx(1.0)
+
+
+def test_gain_meter_and_mean_gain(euroc_dir: Path) -> None:
+    frames = [im for _, im in _euroc(euroc_dir, 3)]
+    dark = [im for _, im in _darkened(list(zip("abc", frames, strict=True)))]
+    meter = GainMeter()
+    gains = [meter.add(a, b) for a, b in zip(frames, dark, strict=True)]
+    assert meter.mean == pytest.approx(np.mean(gains))
+    assert mean_gain(frames, dark) == pytest.approx(meter.mean)
+    assert GainMeter().mean is None
+    with pytest.raises(HdrvoError, match="differ in length"):
+        mean_gain(frames, dark[:2])
+
+
+# --- exports -----------------------------------------------------------------------------
+
+
+def test_csv_contents(euroc_dir: Path) -> None:
+    frames = _euroc(euroc_dir, 4)
+    stats = measure(frames, _darkened(frames), sources=("cam0", "dark"))
+    rows = list(csv.DictReader(io.StringIO(stats.to_csv())))
+    assert list(rows[0]) == ["index", "name", "other_name", "paper_in", "paper_other", "ratio",
+                             "diff"]
+    assert len(rows) == 4
+    for row, stat in zip(rows, stats.rows, strict=True):
+        assert int(row["index"]) == stat.index and row["name"] == stat.name
+        assert float(row["paper_in"]) == pytest.approx(stat.value)
+        assert float(row["ratio"]) == pytest.approx(stat.ratio)
+    single = list(csv.DictReader(io.StringIO(measure(frames).to_csv())))
+    assert list(single[0]) == ["index", "name", "paper_in"]
+
+
+def test_json_contents() -> None:
+    flat = np.full((8, 8), 0.5, dtype=np.float32)
+    edge = flat.copy()
+    edge[:, 4:] = 1.0
+    stats = measure([("a.png", flat), ("b.png", edge)], [("a.png", edge), ("b.png", edge)],
+                    metric="zhang", sources=("in/", "out/"))
+    data = json.loads(stats.to_json())
+    assert data["metric"] == "zhang" and data["params"] == {"order": 5.0, "percentile": 0.7}
+    assert data["sources"] == ["in/", "out/"]
+    assert [f["name"] for f in data["frames"]] == ["a.png", "b.png"]
+    assert data["frames"][0]["ratio"] is None  # undefined ratio is null, not NaN
+    assert data["frames"][1]["ratio"] == pytest.approx(1.0)
+    assert set(data["summary"]) == {"zhang_in", "zhang_other", "ratio", "diff"}
+    assert set(data["summary"]["ratio"]) == {"mean", "median", "min", "max"}
+    assert data["summary"]["zhang_in"]["min"] == 0.0
+
+
+def test_tables_show_frames_and_summary(euroc_dir: Path) -> None:
+    frames = _euroc(euroc_dir, 3)
+    stats = measure(frames, _darkened(frames), sources=("cam0", "dark"))
+    buffer = io.StringIO()
+    console = Console(file=buffer, width=120)
+    for table in render_tables(stats):
+        console.print(table)
+    text = buffer.getvalue()
+    assert frames[0][0] in text and "ratio" in text and "median" in text
+    assert f"{stats.rows[0].ratio:.3f}" in text
+
+
+# --- heatmaps and plot -------------------------------------------------------------------
+
+
+def test_heatmap_colormap_endpoints() -> None:
+    flat = np.full((9, 16), 0.5, dtype=np.float32)
+    edge = flat.copy()
+    edge[:, 8:] = 0.9  # a 102-level step: magnitude 51 levels/px beside the edge, > 30
+    more = difference_heatmap(flat, edge)
+    less = difference_heatmap(edge, flat)
+    same = difference_heatmap(edge, edge)
+    assert more.shape == (9, 16, 3) and more.dtype == np.float32
+    to8 = lambda rgb: tuple(int(v) for v in np.rint(rgb * 255))  # noqa: E731
+    assert to8(more[4, 8]) == _jet(255)  # +30: dark red
+    assert to8(less[4, 8]) == _jet(0)  # -30: dark blue
+    assert to8(same[4, 8]) == to8(more[4, 2]) == _jet(128)  # 0: the middle of jet
+    red, green, blue = _jet(255)
+    assert red > 100 and green == 0 and blue == 0
+    red, green, blue = _jet(0)
+    assert blue > 100 and red == 0 and green == 0
+    red, green, blue = _jet(128)
+    assert green == 255 and red < 200 and blue < 200
+
+
+def test_heatmap_is_linear_inside_the_range() -> None:
+    flat = np.full((9, 16), 0.5, dtype=np.float32)
+    edge = flat.copy()
+    edge[:, 8:] = 0.5 + 30.0 / 255.0  # 30-level step: 15 levels/px beside the edge
+    heat = difference_heatmap(flat, edge)
+    level = int(np.rint((15.0 + 30.0) * 255.0 / 60.0))
+    assert tuple(int(v) for v in np.rint(heat[4, 8] * 255)) == _jet(level)
+
+
+def test_plot_is_png_of_requested_size(euroc_dir: Path, tmp_path: Path) -> None:
+    frames = _euroc(euroc_dir, 5)
+    stats = measure(frames, _darkened(frames), sources=("cam0", "dark"))
+    for size in [(640, 360), (300, 200)]:
+        path = tmp_path / f"plot_{size[0]}.png"
+        bgr = np.rint(plot_stats(stats, size)[:, :, ::-1] * 255).astype(np.uint8)
+        write_atomic(path, cv2.imencode(".png", bgr)[1].tobytes())
+        assert path.read_bytes()[:8] == PNG_SIGNATURE
+        decoded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        assert decoded.shape == (size[1], size[0], 3)
+        # both series are drawn: tab10 blue and orange pixels are present
+        rgb = decoded[:, :, ::-1].reshape(-1, 3).astype(int)
+        for color in [(31, 119, 180), (255, 127, 14)]:
+            assert (np.abs(rgb - color).sum(axis=1) < 30).sum() > 50
+
+
+def test_plot_rejects_tiny_size(euroc_dir: Path) -> None:
+    stats = measure(_euroc(euroc_dir, 2))
+    with pytest.raises(HdrvoError, match="at least"):
+        plot_stats(stats, (100, 50))
+
+
+def test_write_atomic_leaves_no_temporary(tmp_path: Path) -> None:
+    target = tmp_path / "sub" / "out.json"
+    write_atomic(target, b"{}")
+    write_atomic(target, b"[]")
+    assert target.read_bytes() == b"[]"
+    assert [p.name for p in target.parent.iterdir()] == ["out.json"]
