@@ -1,0 +1,101 @@
+"""``hdrvo train``: train a network on an ``hdrvo augment`` set through the paper's stages."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..errors import HdrvoError
+
+
+def _ints(text: str, what: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise HdrvoError(f"{what} must be an integer or a comma list, not '{text}'") from None
+    if any(v < 1 for v in values):
+        raise HdrvoError(f"{what} must be positive, not '{text}'")
+    return values
+
+
+def _crop(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise HdrvoError(f"--crop must be WIDTHxHEIGHT (e.g. 160x120), not '{text}'") from None
+    return h, w
+
+
+@click.command("train")
+@click.argument("data", type=click.Path(exists=True, path_type=Path))
+@click.option("--model", "-m", required=True,
+              type=click.Choice(["small-cnn", "small-lstm", "ft-cnn", "ft-lstm"]),
+              help="Network to train.")
+@click.option("--stage", "stage", type=click.Choice(["pretrain", "invariance", "recurrent"]),
+              help="Run one stage.")
+@click.option("--stages", default=None,
+              help="Comma list of stages in order, or 'all' (the default): pretrain, "
+                   "invariance, and recurrent for the -lstm networks.")
+@click.option("--out", "-o", required=True, type=click.Path(path_type=Path),
+              help="Output folder: OUT/<stage>/ (checkpoint, logs, weights) and OUT/<model>.pt.")
+@click.option("--init", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="Start from these weights (tensors whose names and shapes match).")
+@click.option("--init-vgg19", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="ft-*: torchvision vgg19 .pth for the encoder (first 8 convs frozen).")
+@click.option("--epochs", default="10", show_default=True,
+              help="Epochs per stage: N, or one N per stage (e.g. 20,10,10).")
+@click.option("--batch-size", default=8, show_default=True, type=click.IntRange(1))
+@click.option("--lr", default=1e-4, show_default=True, type=click.FloatRange(0, min_open=True),
+              help="Adam learning rate (the paper's).")
+@click.option("--steps-per-epoch", type=click.IntRange(1),
+              help="Batches per epoch and process (default: one pass over the samples).")
+@click.option("--val-fraction", default=0.1, show_default=True, type=click.FloatRange(0, 1),
+              help="Fraction of the training scenes held out, whole, for validation.")
+@click.option("--val-samples", default=64, show_default=True, type=click.IntRange(1),
+              help="At most this many validation samples per epoch (evenly spread).")
+@click.option("--crop", help="Random training crops WIDTHxHEIGHT (centre crops to validate).")
+@click.option("--set", "set_name", type=click.Choice(["small", "ft", "full"]),
+              help="Manifest set to use (default: small for small-*, ft for ft-*; "
+                   "recurrent pairs fall back to full).")
+@click.option("--ssim-weight", default=1.0, show_default=True, type=click.FloatRange(0),
+              help="Weight of the SSIM term in the invariance and recurrent losses.")
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
+@click.option("--threads", type=click.IntRange(1), help="torch CPU threads (default: torch's).")
+@click.option("--resume", is_flag=True, help="Continue from the checkpoints in OUT.")
+@click.option("--overwrite", is_flag=True, help="Discard an earlier run in OUT.")
+def command(data: Path, model: str, stage: str | None, stages: str | None, out: Path,
+            init: Path | None, init_vgg19: Path | None, epochs: str, batch_size: int,
+            lr: float, steps_per_epoch: int | None, val_fraction: float, val_samples: int,
+            crop: str | None, set_name: str | None, ssim_weight: float, seed: int,
+            device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
+    """Train MODEL on the augment set DATA (a folder with manifest.jsonl).
+
+    Runs under torchrun for DistributedDataParallel (gloo on CPU, nccl on CUDA).
+    """
+    import torch
+
+    from ..training.loop import StageOptions, train
+
+    if stage and stages:
+        raise HdrvoError("give --stage or --stages, not both")
+    names = [stage] if stage else (stages or "all").split(",")
+    if threads:
+        torch.set_num_threads(threads)
+    network = {"init_vgg19": str(init_vgg19)} if init_vgg19 else {}
+    if init_vgg19 and not model.startswith("ft-"):
+        raise HdrvoError("--init-vgg19 applies to ft-cnn and ft-lstm only")
+    options = StageOptions(epochs=_ints(epochs, "--epochs"), batch_size=batch_size, lr=lr,
+                           steps_per_epoch=steps_per_epoch, val_fraction=val_fraction,
+                           val_samples=val_samples, seed=seed, crop=_crop(crop),
+                           set_name=set_name, ssim_weight=ssim_weight, network=network)
+    results = train(data, out, model, names, options=options, init=init, resume=resume,
+                    overwrite=overwrite, device=device)
+    for result in results:
+        metrics = ", ".join(f"{k[4:]} {v:.4g}" for k, v in result.last.items()
+                            if k.startswith("val_"))
+        click.echo(f"{result.stage}: {result.weights} ({result.epochs} epochs, {result.steps} "
+                   f"steps, {result.seconds:.0f} s; validation {metrics})")
