@@ -1,0 +1,132 @@
+"""``hdrvo enhance IN OUT``: parse options, call :func:`hdrvo_cli.enhance.enhance_sequence`."""
+
+from __future__ import annotations
+
+import logging
+
+import click
+
+from ..frames import FORMATS
+from ..progress import stderr_console
+
+
+class _ConsoleHandler(logging.Handler):
+    """Log records as ``hdrvo: message`` lines on stderr, above any live progress bar."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        prefix = "hdrvo: warning: " if record.levelno >= logging.WARNING else "hdrvo: "
+        stderr_console.print(
+            prefix + record.getMessage(), markup=False, highlight=False, soft_wrap=True
+        )
+
+
+def _log_to_stderr() -> logging.Logger:
+    logger = logging.getLogger("hdrvo")
+    if not any(isinstance(h, _ConsoleHandler) for h in logger.handlers):
+        logger.addHandler(_ConsoleHandler())
+    logger.setLevel(logging.INFO)
+    return logger
+
+
+@click.command("enhance")
+@click.argument("src", metavar="IN")
+@click.argument("dst", metavar="OUT")
+@click.option(
+    "-m",
+    "--model",
+    default="clahe",
+    show_default=True,
+    metavar="NAME|PATH",
+    help="Enhancer: none, normalize, ghe, clahe, a network name or a weights file.",
+)
+@click.option(
+    "--clip-limit",
+    type=float,
+    default=3.0,
+    show_default=True,
+    help="CLAHE clip limit (clahe only).",
+)
+@click.option(
+    "--tiles",
+    type=click.IntRange(min=1),
+    default=8,
+    show_default=True,
+    help="CLAHE tile grid, N x N (clahe only).",
+)
+@click.option(
+    "--reset-every",
+    type=click.IntRange(min=1),
+    default=None,
+    metavar="N",
+    help="Reset a recurrent network's state every N frames.",
+)
+@click.option(
+    "--device",
+    type=click.Choice(["auto", "cpu", "cuda"]),
+    default="auto",
+    show_default=True,
+    help="Where networks run.",
+)
+@click.option(
+    "--precision",
+    type=click.Choice(["fp32", "bf16", "fp16"]),
+    default="fp32",
+    show_default=True,
+    help="Network arithmetic.",
+)
+@click.option(
+    "--format",
+    "format_",
+    type=click.Choice(FORMATS),
+    default=None,
+    help="Image format of folder/zip output [default: the input's extension].",
+)
+@click.option(
+    "--bit-depth",
+    type=click.Choice(["8", "16"]),
+    default="8",
+    show_default=True,
+    help="Output bits per pixel (16-bit input is mapped v/65535 -> 8 bits unless 16).",
+)
+@click.option(
+    "--lossless/--lossy",
+    default=True,
+    show_default=True,
+    help="Video output: FFV1 (.mkv/.avi) or x264 qp 0 (.mp4/.mov); lossy: x264 crf 18.",
+)
+@click.option(
+    "--fps",
+    type=float,
+    default=None,
+    help="Frame rate of video/y4m output [default: the input's, else 30].",
+)
+@click.option(
+    "--y4m-colour",
+    type=click.Choice(["mono", "420"]),
+    default="mono",
+    show_default=True,
+    help="y4m output: Cmono, or C420jpeg with neutral chroma.",
+)
+@click.option("--skip-bad", is_flag=True, help="Skip unreadable frames instead of stopping.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing output.")
+@click.option("--resume", is_flag=True, help="Keep frames an earlier run wrote (folder output).")
+@click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
+def command(src: str, dst: str, model: str, format_: str | None, bit_depth: str, **options):
+    """Enhance every frame of IN with --model and write gray frames to OUT.
+
+    IN: a folder of images (png jpg tif pgm ppm bmp, natural order), a DSO folder (images/ or
+    images.zip + times.txt + camera.txt), an EuRoC camera folder (data/ + data.csv, also under
+    cam0/ or mav0/cam0/), a .zip, a video (mp4 avi mkv mov), a .y4m file, or - for y4m on
+    stdin. OUT: a folder (same names; mirrors a DSO/EuRoC input so DSO or ORB-SLAM read it
+    unchanged), a .zip, a video, a .y4m file, or - for y4m on stdout.
+
+    \b
+    Example (DSO):
+      hdrvo enhance seq/ out/ --model clahe
+      dso_dataset files=out/images calib=out/camera.txt mode=1
+    """
+    from ..enhance import enhance_sequence
+
+    logger = _log_to_stderr()
+    report = enhance_sequence(src, dst, model, format=format_, bit_depth=int(bit_depth), **options)
+    logger.info(report.summary())
