@@ -11,11 +11,10 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import statistics
 import sys
-import tempfile
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from itertools import zip_longest
 from pathlib import Path
@@ -26,9 +25,12 @@ from rich.console import Console
 from rich.table import Table
 
 from .errors import HdrvoError
+from .frames import FrameSource, open_source
+from .frames.atomic import atomic_write
 from .gradients import get_metric, gradient_magnitude
 from .imageconv import to_gray, to_uint
-from .lineplot import line_plot
+from .lineplot import check_size, line_plot
+from .progress import progress_bar
 
 HEATMAP_LIMIT = 30.0  # gray levels/pixel mapped to the ends of the jet colormap (paper Fig. 3)
 STATS = ("mean", "median", "min", "max")
@@ -248,17 +250,10 @@ def mean_gain(
 # --- outputs -----------------------------------------------------------------------------
 
 
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+def _write(path: Path, data: bytes) -> None:
+    """Write ``data`` atomically to ``path``, creating its folder if needed."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-        os.replace(temp, path)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, data)
 
 
 def _png_bytes(rgb: np.ndarray, path: Path) -> bytes:
@@ -340,9 +335,40 @@ def render_tables(stats: GradStats, per_frame: bool = True) -> list[Table]:
 # --- the command's library call ------------------------------------------------------------
 
 
-def _gray_frames(source) -> Iterator[tuple[str, np.ndarray]]:
+def _gray_frames(source: FrameSource) -> Iterator[tuple[str, np.ndarray]]:
     for frame in source:
         yield frame.name, to_gray(frame.image)
+
+
+def _measure_sources(
+    first: FrameSource,
+    second: FrameSource | None,
+    metric: str,
+    params: dict[str, float] | None,
+    sources: tuple[str, ...],
+    heatmap_dir: Path | None,
+    overwrite: bool,
+    show_progress: bool,
+) -> GradStats:
+    """:func:`measure` on open sources with a progress bar, writing heatmaps on the way."""
+    with progress_bar(transient=True) as bar:
+        task = bar.add_task("gradstats", total=first.count, visible=show_progress)
+
+        def on_pair(stat: FrameStat, image_in: np.ndarray, image_other: np.ndarray | None):
+            if heatmap_dir is not None and image_other is not None:
+                path = heatmap_dir / (Path(stat.name).stem + ".png")
+                _check_new(path, overwrite)
+                _write(path, _png_bytes(difference_heatmap(image_in, image_other), path))
+            bar.advance(task)
+
+        return measure(
+            _gray_frames(first),
+            None if second is None else _gray_frames(second),
+            metric=metric,
+            params=params,
+            sources=sources,
+            on_pair=on_pair,
+        )
 
 
 def gradstats(
@@ -371,13 +397,13 @@ def gradstats(
     a folder for one PNG per frame, named after the IN frame. Existing files are refused
     unless ``overwrite``.
     """
-    from .frames import open_source  # the frames package is heavy: import on use
-
     if heatmaps is not None and other is None:
         raise HdrvoError("--heatmaps needs a second sequence (OTHER) to compare with")
     if str(csv_path) == "-" and str(json_path) == "-":
         raise HdrvoError("only one of --csv and --json can write to stdout ('-')")
     get_metric(metric)
+    if plot is not None:
+        check_size(plot_size)
     files = [Path(p) for p in (csv_path, json_path, plot) if p is not None and str(p) != "-"]
     for path in files:
         _check_new(path, overwrite)
@@ -385,37 +411,20 @@ def gradstats(
     heatmap_dir = None if heatmaps is None else Path(heatmaps)
     if heatmap_dir is not None:
         _check_outside(heatmap_dir, sources)
-        heatmap_dir.mkdir(parents=True, exist_ok=True)
 
-    first = open_source(source, skip_bad=skip_bad)
-    second = None if other is None else open_source(other, skip_bad=skip_bad)
-    if second is not None and None not in (first.count, second.count):
-        if first.count != second.count:
-            raise HdrvoError(
-                f"{source} has {first.count} frames but {other} has {second.count}; "
-                "compared sequences must have the same frame count"
-            )
-
-    from .progress import progress_bar
-
-    with progress_bar(transient=True) as bar:
-        task = bar.add_task("gradstats", total=first.count, visible=show_progress)
-
-        def on_pair(stat: FrameStat, image_in: np.ndarray, image_other: np.ndarray | None):
-            if heatmap_dir is not None and image_other is not None:
-                path = heatmap_dir / (Path(stat.name).stem + ".png")
-                _check_new(path, overwrite)
-                write_atomic(path, _png_bytes(difference_heatmap(image_in, image_other), path))
-            bar.advance(task)
-
-        stats = measure(
-            _gray_frames(first),
-            None if second is None else _gray_frames(second),
-            metric=metric,
-            params=params,
-            sources=sources,
-            on_pair=on_pair,
-        )
+    with ExitStack() as stack:
+        first = stack.enter_context(open_source(source, skip_bad=skip_bad))
+        second = None
+        if other is not None:
+            second = stack.enter_context(open_source(other, skip_bad=skip_bad))
+            exact = "video" not in (first.kind, second.kind)  # video counts are estimates
+            if exact and None not in (first.count, second.count) and first.count != second.count:
+                raise HdrvoError(
+                    f"{source} has {first.count} frames but {other} has {second.count}; "
+                    "compared sequences must have the same frame count"
+                )
+        stats = _measure_sources(first, second, metric, params, sources, heatmap_dir, overwrite,
+                                 show_progress)
 
     for path, text in ((csv_path, stats.to_csv), (json_path, stats.to_json)):
         if path is None:
@@ -424,9 +433,9 @@ def gradstats(
             sys.stdout.write(text())
             sys.stdout.flush()
         else:
-            write_atomic(Path(path), text().encode())
+            _write(Path(path), text().encode())
     if plot is not None:
-        write_atomic(Path(plot), _png_bytes(plot_stats(stats, plot_size), Path(plot)))
+        _write(Path(plot), _png_bytes(plot_stats(stats, plot_size), Path(plot)))
     if console is not None and "-" not in (str(csv_path), str(json_path)):
         for table in render_tables(stats, per_frame_table):
             console.print(table)

@@ -10,13 +10,30 @@ import numpy as np
 
 from .errors import HdrvoError
 
-# tab10's first colours, RGB
-COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40))
+# tab10's colours, RGB
+COLORS = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+)
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _SCALE = 0.45
 _INK = (40, 40, 40)
 _GRID = (225, 225, 225)
 MIN_SIZE = (240, 160)
+
+
+def check_size(size: tuple[int, int]) -> None:
+    """Raise :class:`HdrvoError` unless ``size`` (width, height) is at least :data:`MIN_SIZE`."""
+    if size[0] < MIN_SIZE[0] or size[1] < MIN_SIZE[1]:
+        raise HdrvoError(f"plot size must be at least {MIN_SIZE[0]}x{MIN_SIZE[1]}, got {size}")
 
 
 def nice_ticks(low: float, high: float, count: int = 6, integer: bool = False) -> list[float]:
@@ -81,9 +98,8 @@ def line_plot(
 
     ``size`` is (width, height) in pixels, at least 240x160. Non-finite values are skipped.
     """
+    check_size(size)
     width, height = size
-    if width < MIN_SIZE[0] or height < MIN_SIZE[1]:
-        raise HdrvoError(f"plot size must be at least {MIN_SIZE[0]}x{MIN_SIZE[1]}, got {size}")
     if not series or len(series) > len(COLORS):
         raise HdrvoError(f"line_plot draws 1 to {len(COLORS)} series, got {len(series)}")
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in series.items()}
@@ -143,8 +159,10 @@ def line_plot(
     return canvas.astype(np.float32) / np.float32(255.0)
 
 
-def _legend(canvas: np.ndarray, names: list[str], right: int, top: int) -> None:
-    """A boxed legend with its top-right corner at (right, top)."""
+def _legend(
+    canvas: np.ndarray, names: list[str], right: int, top: int, colors: Sequence = COLORS
+) -> None:
+    """A boxed legend with its top-right corner at (right, top), one ``colors`` entry per name."""
     text_h = _text_size("0")[1]
     row = text_h + 6
     box_w = 8 + 24 + 6 + max(_text_size(n)[0] for n in names) + 8
@@ -152,7 +170,7 @@ def _legend(canvas: np.ndarray, names: list[str], right: int, top: int) -> None:
     x0 = max(0, right - box_w)
     cv2.rectangle(canvas, (x0, top), (right, top + box_h), (255, 255, 255), -1)
     cv2.rectangle(canvas, (x0, top), (right, top + box_h), _INK, 1)
-    for i, (name, color) in enumerate(zip(names, COLORS, strict=False)):
+    for i, (name, color) in enumerate(zip(names, colors, strict=False)):
         y = top + 6 + i * row
         cv2.line(canvas, (x0 + 8, y + text_h // 2), (x0 + 32, y + text_h // 2), color, 2)
         _put(canvas, name, x0 + 38, y)

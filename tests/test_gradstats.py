@@ -13,6 +13,7 @@ import pytest
 from rich.console import Console
 
 from hdrvo_cli.errors import HdrvoError
+from hdrvo_cli.frames.atomic import atomic_write
 from hdrvo_cli.gradients import gradient_information, shim_gradient_information
 from hdrvo_cli.gradstats import (
     GainMeter,
@@ -21,7 +22,6 @@ from hdrvo_cli.gradstats import (
     measure,
     plot_stats,
     render_tables,
-    write_atomic,
 )
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -214,7 +214,7 @@ def test_plot_is_png_of_requested_size(euroc_dir: Path, tmp_path: Path) -> None:
     for size in [(640, 360), (300, 200)]:
         path = tmp_path / f"plot_{size[0]}.png"
         bgr = np.rint(plot_stats(stats, size)[:, :, ::-1] * 255).astype(np.uint8)
-        write_atomic(path, cv2.imencode(".png", bgr)[1].tobytes())
+        atomic_write(path, cv2.imencode(".png", bgr)[1].tobytes())
         assert path.read_bytes()[:8] == PNG_SIGNATURE
         decoded = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         assert decoded.shape == (size[1], size[0], 3)
@@ -230,9 +230,122 @@ def test_plot_rejects_tiny_size(euroc_dir: Path) -> None:
         plot_stats(stats, (100, 50))
 
 
-def test_write_atomic_leaves_no_temporary(tmp_path: Path) -> None:
-    target = tmp_path / "sub" / "out.json"
-    write_atomic(target, b"{}")
-    write_atomic(target, b"[]")
-    assert target.read_bytes() == b"[]"
-    assert [p.name for p in target.parent.iterdir()] == ["out.json"]
+# --- the command -------------------------------------------------------------------------
+
+
+def _write_sequence(folder: Path, frames: list[tuple[str, np.ndarray]]) -> Path:
+    folder.mkdir(parents=True)
+    for name, image in frames:
+        cv2.imwrite(str(folder / name), np.rint(image * 255).astype(np.uint8))
+    return folder
+
+
+@pytest.fixture
+def pair(euroc_dir: Path, tmp_path: Path) -> tuple[Path, Path]:
+    """Eight EuRoC frames in a folder and the same frames darkened to half, 8-bit PNG."""
+    frames = _euroc(euroc_dir, 8)
+    return (_write_sequence(tmp_path / "cam0", frames),
+            _write_sequence(tmp_path / "dark", _darkened(frames)))
+
+
+def _run(*args: str):
+    from click.testing import CliRunner
+
+    from hdrvo_cli.cli import main
+
+    return CliRunner().invoke(main, ["gradstats", *map(str, args)])
+
+
+def test_cli_compare_writes_all_outputs(pair: tuple[Path, Path], tmp_path: Path) -> None:
+    cam0, dark = pair
+    out = tmp_path / "out"
+    result = _run(cam0, dark, "--csv", out / "g.csv", "--json", out / "g.json", "--plot",
+                  out / "g.png", "--plot-size", "640x360", "--heatmaps", out / "heat")
+    assert result.exit_code == 0, result.output
+    assert "ratio" in result.stdout and "median" in result.stdout
+    rows = list(csv.DictReader((out / "g.csv").open()))
+    assert len(rows) == 8 and all(float(r["ratio"]) == pytest.approx(0.25, rel=0.03) for r in rows)
+    data = json.loads((out / "g.json").read_text())
+    assert data["sources"] == [str(cam0), str(dark)]
+    assert data["summary"]["ratio"]["mean"] == pytest.approx(0.25, rel=0.03)
+    assert cv2.imread(str(out / "g.png")).shape == (360, 640, 3)
+    heatmaps = sorted((out / "heat").iterdir())
+    assert [p.name for p in heatmaps] == sorted(p.name for p in cam0.iterdir())
+    heat = cv2.imread(str(heatmaps[0]))[:, :, ::-1].reshape(-1, 3).astype(int)
+    # darker frames lose gradient: more pixels left of jet's middle (blue) than right (red)
+    assert (heat[:, 2] > heat[:, 0]).sum() > (heat[:, 0] > heat[:, 2]).sum()
+
+
+def test_cli_json_to_stdout_is_pure_json(euroc_dir: Path) -> None:
+    result = _run(euroc_dir / "cam0", "--json", "-")  # the EuRoC layout, all 95 frames
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["metric"] == "paper" and len(data["frames"]) == 95
+    assert data["frames"][0]["name"] == "1403715273262142976.png"
+
+
+def test_cli_metric_options(pair: tuple[Path, Path]) -> None:
+    result = _run(pair[0], "--json", "-", "--metric", "zhang", "--zhang-order", "3")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["metric"] == "zhang" and data["params"] == {"order": 3.0, "percentile": 0.7}
+
+
+def test_cli_csv_to_stdout(pair: tuple[Path, Path]) -> None:
+    result = _run(pair[0], "--csv", "-", "--metric", "shim")
+    assert result.exit_code == 0, result.output
+    assert result.stdout.splitlines()[0] == "index,name,shim_in"
+    assert len(result.stdout.splitlines()) == 9
+
+
+def test_cli_mismatched_count_is_a_clear_error(pair: tuple[Path, Path]) -> None:
+    cam0, dark = pair
+    sorted(dark.iterdir())[-1].unlink()
+    result = _run(cam0, dark)
+    assert result.exit_code == 2
+    assert "hdrvo: error:" in result.stderr and "same frame count" in result.stderr
+    assert "Traceback" not in result.output
+
+
+def test_cli_refuses_existing_output(pair: tuple[Path, Path], tmp_path: Path) -> None:
+    target = tmp_path / "g.json"
+    target.write_text("keep")
+    result = _run(pair[0], "--json", target)
+    assert result.exit_code == 2 and "output exists" in result.stderr
+    assert target.read_text() == "keep"
+    assert _run(pair[0], "--json", target, "--overwrite").exit_code == 0
+    assert json.loads(target.read_text())["metric"] == "paper"
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--heatmaps", "heat"], "needs a second sequence"),
+        (["--shim-delta", "0.1"], "--shim-delta applies to --metric shim"),
+        (["--csv", "-", "--json", "-"], "only one of"),
+        (["--plot", "p.png", "--plot-size", "100x50"], "at least"),
+    ],
+)
+def test_cli_option_errors(pair: tuple[Path, Path], tmp_path: Path, extra, message) -> None:
+    extra = [str(tmp_path / e) if e in ("heat", "p.png") else e for e in extra]
+    result = _run(pair[0], *extra)
+    assert result.exit_code == 2 and message in result.stderr, result.output
+
+
+def test_cli_heatmaps_inside_input_refused(pair: tuple[Path, Path]) -> None:
+    cam0, dark = pair
+    result = _run(cam0, dark, "--heatmaps", cam0 / "heat")
+    assert result.exit_code == 2 and "inside the input" in result.stderr
+    assert not (cam0 / "heat").exists()
+
+
+def test_cli_missing_input(tmp_path: Path) -> None:
+    result = _run(tmp_path / "nowhere")
+    assert result.exit_code == 2 and "not found" in result.stderr
+
+
+def test_cli_help_states_operator_and_scale() -> None:
+    result = _run("--help")
+    assert result.exit_code == 0
+    text = " ".join(result.output.split())
+    assert "Sobel filter divided by 8" in text and "0-255 scale" in text

@@ -5,20 +5,13 @@ from __future__ import annotations
 import click
 
 from ..errors import HdrvoError
+from .params import size_callback
 
 # metric -> {command-line option: metric parameter}
 _METRIC_OPTIONS = {
     "shim": {"shim_delta": "delta", "shim_lambda": "lam"},
     "zhang": {"zhang_order": "order", "zhang_percentile": "percentile"},
 }
-
-
-def _size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in value.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"expected WIDTHxHEIGHT, e.g. 800x400, got {value!r}") from None
-    return width, height
 
 
 @click.command(
@@ -46,7 +39,7 @@ def _size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, 
     help="With OTHER: a PNG per frame of ||grad OTHER|| - ||grad IN||, jet at +-30 levels/px.",
 )
 @click.option("--plot", metavar="FILE.png", help="Plot the metric over the frames (one or both).")
-@click.option("--plot-size", default="800x400", show_default=True, callback=_size,
+@click.option("--plot-size", default="800x400", show_default=True, callback=size_callback,
               help="Plot size in pixels, WIDTHxHEIGHT.")
 @click.option("--summary-only", is_flag=True, help="Print the summary table, not every frame.")
 @click.option("--skip-bad", is_flag=True, help="Skip unreadable frames instead of stopping.")
