@@ -96,6 +96,6 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
                     overwrite=overwrite, device=device)
     for result in results:
         metrics = ", ".join(f"{k[4:]} {v:.4g}" for k, v in result.last.items()
-                            if k.startswith("val_"))
+                            if k.startswith("val_") and v is not None)
         click.echo(f"{result.stage}: {result.weights} ({result.epochs} epochs, {result.steps} "
                    f"steps, {result.seconds:.0f} s; validation {metrics})")

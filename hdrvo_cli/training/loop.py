@@ -337,7 +337,7 @@ class _Stage:
                     stderr_console.print(
                         f"{self.model_name} {self.stage} epoch {row['epoch']}/{self.opts.epochs}"
                         f": " + ", ".join(f"{k} {v:.4g}" for k, v in row.items()
-                                          if k not in ("epoch", "step", "lr")))
+                                          if k not in ("epoch", "step", "lr") and v is not None))
                 if self.world > 1:
                     dist.barrier()
 

@@ -7,8 +7,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..gradstats import GainMeter
 from ..nets.base import luma
-from ..quality import gradient_gain
 from ..ssim import ssim
 from .losses import log_rmse
 
@@ -17,10 +17,10 @@ def _per_image_log_rmse(y: torch.Tensor, ref: torch.Tensor) -> list[float]:
     return [float(log_rmse(y[i:i + 1], ref[i:i + 1])) for i in range(y.shape[0])]
 
 
-def _gains(y: torch.Tensor, x: torch.Tensor) -> list[float]:
+def _add_gains(meter: GainMeter, y: torch.Tensor, x: torch.Tensor) -> None:
     gray = luma(x)
-    return [gradient_gain(y[i, 0].cpu().numpy(), gray[i, 0].cpu().numpy())
-            for i in range(y.shape[0])]
+    for i in range(y.shape[0]):
+        meter.add(gray[i, 0].cpu().numpy(), y[i, 0].cpu().numpy())
 
 
 @torch.no_grad()
@@ -34,7 +34,8 @@ def validate(net: nn.Module, batches: list[dict[str, torch.Tensor]], kind: str) 
     ``val_invariance_ssim`` (triplets) or ``val_temporal_ssim`` (recurrent pairs).
     """
     net.eval()
-    rows: dict[str, list[float]] = {"val_log_rmse": [], "val_ssim": [], "val_gain": []}
+    rows: dict[str, list[float]] = {"val_log_rmse": [], "val_ssim": []}
+    gains = GainMeter()
     extra = {"triplet": "val_invariance_ssim", "recurrent": "val_temporal_ssim"}.get(kind)
     if extra:
         rows[extra] = []
@@ -56,5 +57,7 @@ def validate(net: nn.Module, batches: list[dict[str, torch.Tensor]], kind: str) 
         for y, x, ref in pairs:
             rows["val_log_rmse"] += _per_image_log_rmse(y, ref)
             rows["val_ssim"] += ssim(y, ref, reduction="none").tolist()
-            rows["val_gain"] += _gains(y, x)
-    return {key: float(np.mean(values)) for key, values in rows.items()}
+            _add_gains(gains, y, x)
+    result = {key: float(np.mean(values)) for key, values in rows.items()}
+    result["val_gain"] = gains.mean  # None if every input had g = 0
+    return result
