@@ -22,7 +22,7 @@ from ..errors import HdrvoError
 from ..imageconv import to_uint
 
 _MAGIC = b"YUV4MPEG2"
-_COLOUR = re.compile(r"^(mono|420|422|444)(jpeg|mpeg2|paldv)?(?:p(\d+))?$")
+_COLOUR = re.compile(r"^(?:(mono)(16)?|(420|422|444)(?:jpeg|mpeg2|paldv)?(?:p(\d+))?)$")
 
 
 @dataclass(frozen=True)
@@ -65,10 +65,11 @@ def parse_header(line: bytes, label: str) -> Y4mHeader:
             fps = int(num) / int(den)
     colour_tag = fields.get("C", ["420jpeg"])[0]
     match = _COLOUR.match(colour_tag)
-    if match is None or (colour_tag.startswith("mono") and colour_tag not in ("mono", "mono16")):
+    if match is None:
         raise HdrvoError(f"{label}: unsupported y4m colour space C{colour_tag}")
-    colour = match.group(1)
-    bits = 16 if colour_tag == "mono16" else int(match.group(3) or 8)
+    mono, mono16, colour, high = match.groups()
+    colour = mono or colour
+    bits = 16 if mono16 else int(high or 8)
     extras = fields.get("X", [])
     full_range = colour == "mono"
     if "COLORRANGE=FULL" in extras:
