@@ -143,20 +143,49 @@ def line_plot(
         _put(canvas, label, u - w // 2, top + plot_h + 8)
     cv2.rectangle(canvas, (left, top), (left + plot_w, top + plot_h), _INK, 1)
 
+    drawn = []
     for values, color in zip(arrays.values(), COLORS, strict=False):
         points = [px(i, y) for i, y in enumerate(values) if math.isfinite(y)]
         if len(points) == 1:
             cv2.circle(canvas, points[0], 3, color, -1, cv2.LINE_AA)
         elif points:
             cv2.polylines(canvas, [np.array(points, np.int32)], False, color, 2, cv2.LINE_AA)
+        drawn.extend(points)
 
     _put(canvas, xlabel, left + (plot_w - _text_size(xlabel)[0]) // 2, height - text_h - 8)
     if ylabel:
         _put_vertical(canvas, ylabel, 8, top + plot_h // 2)
     if title:
         _put(canvas, title, left + (plot_w - _text_size(title)[0]) // 2, 10)
-    _legend(canvas, list(arrays), left + plot_w - 8, top + 8)
+    right, legend_top = _free_corner(
+        list(arrays), (left + 8, top + 8, left + plot_w - 8, top + plot_h - 8), drawn
+    )
+    _legend(canvas, list(arrays), right, legend_top)
     return canvas.astype(np.float32) / np.float32(255.0)
+
+
+def _legend_size(names: Sequence[str]) -> tuple[int, int]:
+    """Width and height of the box :func:`_legend` draws for ``names``."""
+    row = _text_size("0")[1] + 6
+    return 8 + 24 + 6 + max(_text_size(n)[0] for n in names) + 8, 6 + row * len(names)
+
+
+def _free_corner(
+    names: Sequence[str], area: tuple[int, int, int, int], points: Sequence[tuple[int, int]]
+) -> tuple[int, int]:
+    """(right, top) of the legend in the corner of ``area`` (x0, y0, x1, y1) that hides the
+    fewest drawn ``points``; top-right wins ties."""
+    box_w, box_h = _legend_size(names)
+    xy = np.array(points, dtype=np.int64).reshape(-1, 2)
+
+    def hidden(corner: tuple[int, int]) -> int:
+        right, top = corner
+        inside_x = (xy[:, 0] >= right - box_w) & (xy[:, 0] <= right)
+        return int((inside_x & (xy[:, 1] >= top) & (xy[:, 1] <= top + box_h)).sum())
+
+    x0, y0, x1, y1 = area
+    corners = [(x1, y0), (x0 + box_w, y0), (x1, y1 - box_h), (x0 + box_w, y1 - box_h)]
+    return min(corners, key=hidden)
 
 
 def _legend(
@@ -165,8 +194,7 @@ def _legend(
     """A boxed legend with its top-right corner at (right, top), one ``colors`` entry per name."""
     text_h = _text_size("0")[1]
     row = text_h + 6
-    box_w = 8 + 24 + 6 + max(_text_size(n)[0] for n in names) + 8
-    box_h = 6 + row * len(names)
+    box_w, box_h = _legend_size(names)
     x0 = max(0, right - box_w)
     cv2.rectangle(canvas, (x0, top), (right, top + box_h), (255, 255, 255), -1)
     cv2.rectangle(canvas, (x0, top), (right, top + box_h), _INK, 1)

@@ -8,13 +8,12 @@ qy, qz, ...`` (nanoseconds, quaternion scalar first).
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import HdrvoError
+from ..frames.atomic import atomic_write
 
 
 @dataclasses.dataclass
@@ -94,10 +93,8 @@ def write_tum(path: str | Path, trajectory: Trajectory) -> None:
         " ".join(f"{v:.9f}" for v in (t, *p, *q))
         for t, p, q in zip(trajectory.times, trajectory.positions, trajectory.quats, strict=True)
     ]
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        fh.write("# timestamp tx ty tz qx qy qz qw\n" + "".join(ln + "\n" for ln in lines))
-    os.replace(tmp, path)
+    text = "# timestamp tx ty tz qx qy qz qw\n" + "".join(ln + "\n" for ln in lines)
+    atomic_write(path, text.encode())
 
 
 GT_NAMES = ("groundtruth.txt", "state_groundtruth_estimate0/data.csv", "groundtruth.csv")

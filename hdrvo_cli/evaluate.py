@@ -1,0 +1,540 @@
+"""``hdrvo evaluate``: does enhancement make VO track longer and drift less?
+
+For every sequence (optionally also with photometric degradations, see
+:mod:`hdrvo_cli.degrade`) and every enhancement method:
+
+1. the sequence is enhanced into ``OUT/enhanced/<seq>/<method>/`` (cached: a later run with
+   the same source and method reuses it; degraded inputs are cached in ``OUT/inputs/``);
+2. front-end metrics are measured on the enhanced frames (:mod:`hdrvo_cli.vo.frontend`);
+3. with ``vo_cmd``, the external VO runs ``trials`` times per method (``jobs`` at once) on a
+   prepared copy in ``OUT/vo/<seq>/<method>/`` and, with ground truth, its trajectory is
+   scored: ATE RMSE after Sim(3) alignment in % of the ground-truth path length, and the
+   share of frames tracked (:mod:`hdrvo_cli.vo.ate`). Per cell the ATE is the median over
+   successful trials and tracked % the median over all trials (a failed run tracks 0 %);
+   a cell where no trial produced a trajectory is a failure, shown as "-".
+
+Outputs: ``results.json`` (everything, per-frame inliers included), ``frontend.csv``,
+``vo.csv``, ``table_<metric>.csv`` (methods as columns, sequences as rows) and PNG plots in
+``plots/``: per-frame inliers per method and aligned trajectories (with VO and ground truth).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import logging
+import math
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .degrade import DEGRADATIONS, degrade_frames
+from .enhance import enhance_sequence, enhancer_options
+from .enhancers.registry import Enhancer, create_enhancer
+from .errors import HdrvoError
+from .frames import Frame, open_sink, open_source
+from .frames.atomic import atomic_write
+from .imageconv import to_uint
+from .lineplot import COLORS, line_plot
+from .progress import progress_bar
+from .vo.ate import ate, tracked_fraction
+from .vo.calib import sequence_intrinsics
+from .vo.frontend import MIN_INLIERS, frontend_metrics
+from .vo.plots import trajectory_plot
+from .vo.runner import VoInput, VoJob, VoRun, check_template, run_jobs, write_vo_input
+from .vo.trajectory import find_ground_truth, read_trajectory
+
+log = logging.getLogger("hdrvo")
+
+DEFAULT_METHODS = ("none", "ghe", "clahe", "small-cnn", "ft-lstm")
+# folder names that say nothing about the sequence: the row is named after the parent
+_GENERIC = {"images", "data", "cam0", "mav0", "rgb", "frames", "image_0"}
+# metric -> (label, higher is better)
+METRICS = {
+    "tracked_share": ("front-end: frame pairs with >= 30 inliers (%)", True),
+    "inliers": ("front-end: mean essential-matrix inliers", True),
+    "ate_percent": ("VO: ATE RMSE (% of path length)", False),
+    "tracked_percent": ("VO: frames tracked (%)", True),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class SequenceSpec:
+    """One table row: ``source`` is read (``origin`` is the recorded sequence it came from)."""
+
+    name: str
+    origin: Path
+    degradation: str | None = None
+    ground_truth: Path | None = None
+
+
+@dataclasses.dataclass
+class Cell:
+    """Results for one (sequence, method)."""
+
+    sequence: str
+    method: str
+    frontend: dict[str, float]
+    inliers: list[int]
+    runs: list[VoRun] = dataclasses.field(default_factory=list)
+    ate_rmse: float | None = None
+    ate_percent: float | None = None
+    tracked_percent: float | None = None
+    aligned: np.ndarray | None = dataclasses.field(default=None, repr=False)
+    reference: np.ndarray | None = dataclasses.field(default=None, repr=False)
+
+    def value(self, metric: str) -> float | None:
+        """The number shown in table ``metric`` (None: VO failed or not run)."""
+        if metric == "tracked_share":
+            return 100.0 * self.frontend["tracked_share"]
+        if metric == "inliers":
+            return self.frontend["inliers"]
+        return getattr(self, metric)
+
+    def record(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "sequence": self.sequence,
+            "method": self.method,
+            "frontend": self.frontend,
+            "inliers_per_frame": self.inliers,
+            "vo": {
+                "runs": [run.record() for run in self.runs],
+                "ate_rmse": self.ate_rmse,
+                "ate_percent": self.ate_percent,
+                "tracked_percent": self.tracked_percent,
+            },
+        }
+
+
+@dataclasses.dataclass
+class EvaluationReport:
+    """What :func:`evaluate` measured; ``cells[(sequence, method)]``."""
+
+    out: Path
+    sequences: list[str]
+    methods: list[str]
+    cells: dict[tuple[str, str], Cell]
+    vo: bool
+    ground_truth: bool
+
+    def metrics(self) -> list[str]:
+        """The tables that have numbers: front-end always, VO ones when VO ran."""
+        names = ["tracked_share", "inliers"]
+        if self.vo and self.ground_truth:
+            names.append("ate_percent")
+        if self.vo:
+            names.append("tracked_percent")
+        return names
+
+    def table(self, metric: str) -> list[list[float | None]]:
+        """Rows = sequences, columns = methods."""
+        return [[self.cells[s, m].value(metric) for m in self.methods] for s in self.sequences]
+
+
+def sequence_specs(
+    paths: Sequence[str | Path],
+    *,
+    ground_truth: Sequence[str | Path] = (),
+    degradations: Sequence[str] = (),
+    recorded: bool = True,
+) -> list[SequenceSpec]:
+    """Table rows for ``paths``: each as recorded (unless ``recorded`` is False) and with
+    every degradation. ``ground_truth`` files pair with ``paths`` in order; missing ones are
+    looked for next to each sequence (TUM ``groundtruth.txt`` or EuRoC csv)."""
+    if ground_truth and len(ground_truth) != len(paths):
+        raise HdrvoError(f"got {len(ground_truth)} --gt files for {len(paths)} sequences")
+    for name in degradations:
+        if name not in DEGRADATIONS:
+            raise HdrvoError(f"unknown degradation '{name}'; choose from {', '.join(DEGRADATIONS)}")
+    specs: list[SequenceSpec] = []
+    used: set[str] = set()
+    for i, raw in enumerate(paths):
+        path = Path(raw)
+        if not path.exists():
+            raise HdrvoError(f"sequence not found: {path}")
+        gt = Path(ground_truth[i]) if ground_truth else find_ground_truth(path)
+        if gt is not None and not gt.is_file():
+            raise HdrvoError(f"ground-truth file not found: {gt}")
+        base = path.stem if path.name.lower() not in _GENERIC else path.resolve().parent.name
+        name, k = base, 2
+        while name in used:
+            name, k = f"{base}-{k}", k + 1
+        used.add(name)
+        variants = ([None] if recorded else []) + list(degradations)
+        for deg in variants:
+            label = name if deg is None else f"{name}+{deg}"
+            specs.append(SequenceSpec(label, path, deg, gt))
+    return specs
+
+
+def _rpg_times(origin: Path) -> dict[str, float]:
+    """RPG ``images.txt`` (``t images/NAME``) next to or above ``origin``: name -> seconds."""
+    folder = origin if origin.is_dir() else origin.parent
+    for base in (folder, folder.parent):
+        listing = base / "images.txt"
+        if listing.is_file():
+            times = {}
+            for line in listing.read_text().splitlines():
+                parts = line.split()
+                if len(parts) >= 2 and not parts[0].startswith("#"):
+                    times[Path(parts[1]).name] = float(parts[0])
+            return times
+    return {}
+
+
+def _stamped(frames: Iterator[Frame], origin: Path, fps: float) -> Iterator[tuple[Frame, float]]:
+    """Frames with a timestamp: their own, else the RPG listing's, else ``index / fps``."""
+    listing = _rpg_times(origin)
+    for frame in frames:
+        stamp = frame.timestamp
+        if stamp is None:
+            stamp = listing.get(frame.name, frame.index / fps)
+        yield frame, stamp
+
+
+class _Cache:
+    """A folder produced from a source, reused when its recorded recipe matches."""
+
+    def __init__(self, folder: Path, recipe: dict[str, Any]) -> None:
+        self.folder, self.recipe = folder, recipe
+        self.marker = folder.parent / f"{folder.name}.json"
+
+    def valid(self) -> bool:
+        if not (self.marker.is_file() and self.folder.is_dir()):
+            return False
+        try:
+            return json.loads(self.marker.read_text()) == self.recipe
+        except ValueError:
+            return False
+
+    def done(self) -> None:
+        atomic_write(self.marker, (json.dumps(self.recipe, indent=2) + "\n").encode())
+
+
+def _degraded_input(spec: SequenceSpec, out: Path, seed: int) -> Path:
+    """The sequence to enhance: the recorded one, or its degraded copy in OUT/inputs/."""
+    if spec.degradation is None:
+        return spec.origin
+    dst = out / "inputs" / spec.name
+    cache = _Cache(
+        dst, {"source": str(spec.origin.resolve()), "degradation": spec.degradation, "seed": seed}
+    )
+    if cache.valid():
+        return dst
+    cache.marker.unlink(missing_ok=True)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with open_source(spec.origin) as source:
+        with open_sink(dst, like=source, overwrite=True) as sink:
+            with progress_bar() as bar:
+                task = bar.add_task(f"degrade {spec.name}", total=source.count)
+                for frame in degrade_frames(source, spec.degradation, seed=seed):
+                    sink.write(frame)
+                    bar.advance(task)
+    cache.done()
+    return dst
+
+
+def _enhanced(
+    source: Path,
+    spec: SequenceSpec,
+    method: str,
+    enhancer: Enhancer,
+    out: Path,
+    options: dict[str, Any],
+) -> Path:
+    dst = out / "enhanced" / spec.name / method
+    cache = _Cache(dst, {"source": str(source.resolve()), "method": method, "options": options})
+    if cache.valid():
+        log.info("reusing %s", dst)
+        return dst
+    cache.marker.unlink(missing_ok=True)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    enhance_sequence(source, dst, enhancer, overwrite=True)
+    cache.done()
+    return dst
+
+
+def _frontend(folder: Path, spec: SequenceSpec) -> tuple[dict[str, float], list[int]]:
+    with open_source(folder) as source:
+        frames = iter(source)
+        first = next(frames, None)
+        if first is None:
+            raise HdrvoError(f"no frames in {folder}")
+        h, w = first.image.shape[:2]
+        intrinsics = sequence_intrinsics(spec.origin, w, h)
+
+        def images() -> Iterator[np.ndarray]:
+            yield first.image
+            for frame in frames:
+                yield frame.image
+
+        metrics = frontend_metrics(images(), intrinsics)
+    return metrics.summary(), metrics.inliers
+
+
+def _vo_input(folder: Path, spec: SequenceSpec, dst: Path, fps: float) -> VoInput:
+    with open_source(folder) as source:
+        pairs = ((f.image, t) for f, t in _stamped(iter(source), spec.origin, fps))
+        first = next(pairs, None)
+        if first is None:
+            raise HdrvoError(f"no frames in {folder}")
+        h, w = first[0].shape[:2]
+
+        def chained() -> Iterator[tuple[np.ndarray, float]]:
+            yield first
+            yield from pairs
+
+        return write_vo_input(chained(), dst, sequence_intrinsics(spec.origin, w, h))
+
+
+def _score(cell: Cell, spec: SequenceSpec, vo_input: VoInput, max_diff: float) -> None:
+    gt = read_trajectory(spec.ground_truth) if spec.ground_truth else None
+    tracked, errors, best = [], [], None
+    for run in cell.runs:
+        if run.trajectory is None:
+            tracked.append(0.0)
+            continue
+        tracked.append(
+            100.0 * tracked_fraction(vo_input.times, run.trajectory.times, max_diff=max_diff)
+        )
+        if gt is None:
+            continue
+        try:
+            result = ate(run.trajectory, gt, max_diff=max_diff)
+        except HdrvoError as exc:
+            run.status, run.message = "no overlap", str(exc)
+            tracked[-1] = 0.0
+            continue
+        errors.append(result)
+        if best is None:
+            best = result
+    if not any(run.trajectory is not None and run.status == "ok" for run in cell.runs):
+        return
+    cell.tracked_percent = float(np.median(tracked))
+    if errors:
+        cell.ate_rmse = float(np.median([e.rmse for e in errors]))
+        cell.ate_percent = float(np.median([e.rmse_percent for e in errors]))
+        cell.aligned, cell.reference = best.aligned, best.reference
+
+
+def _check_outputs(out: Path, overwrite: bool) -> None:
+    results = out / "results.json"
+    if results.exists() and not overwrite:
+        raise HdrvoError(
+            f"{results} exists; pass --overwrite to replace the results "
+            "(enhanced frames cached in OUT/enhanced are reused either way)"
+        )
+
+
+def _enhancers(methods: Sequence[str], device: str) -> dict[str, Enhancer]:
+    """Create every method first, so a network without weights fails before any work."""
+    enhancers = {}
+    for method in methods:
+        options = enhancer_options(method, device=device)
+        enhancers[method] = create_enhancer(method, **options)
+    return enhancers
+
+
+def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows([["" if v is None else v for v in row] for row in rows])
+    atomic_write(path, buffer.getvalue().encode())
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    ok, data = cv2.imencode(".png", cv2.cvtColor(to_uint(image, 8), cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise HdrvoError(f"cannot encode plot {path}")
+    atomic_write(path, data.tobytes())
+
+
+def _write_outputs(report: EvaluationReport, extra: dict[str, Any]) -> None:
+    out = report.out
+    cells = [report.cells[s, m] for s in report.sequences for m in report.methods]
+    fe_keys = list(cells[0].frontend)
+    _write_csv(
+        out / "frontend.csv",
+        ["sequence", "method", *fe_keys],
+        [[c.sequence, c.method, *(c.frontend[k] for k in fe_keys)] for c in cells],
+    )
+    if report.vo:
+        _write_csv(
+            out / "vo.csv",
+            ["sequence", "method", "trials", "ok", "ate_rmse", "ate_percent", "tracked_percent"],
+            [
+                [
+                    c.sequence,
+                    c.method,
+                    len(c.runs),
+                    sum(r.trajectory is not None for r in c.runs),
+                    c.ate_rmse,
+                    c.ate_percent,
+                    c.tracked_percent,
+                ]
+                for c in cells
+            ],
+        )
+    for metric in report.metrics():
+        rows = report.table(metric)
+        _write_csv(
+            out / f"table_{metric}.csv",
+            ["sequence", *report.methods],
+            [[s, *r] for s, r in zip(report.sequences, rows, strict=True)],
+        )
+    payload = {
+        **extra,
+        "metrics": {k: METRICS[k][0] for k in report.metrics()},
+        "cells": [c.record() for c in cells],
+    }
+    atomic_write(out / "results.json", (json.dumps(payload, indent=2) + "\n").encode())
+    plots = out / "plots"
+    plots.mkdir(exist_ok=True)
+    for seq in report.sequences:
+        row = [report.cells[seq, m] for m in report.methods]
+        for start in range(0, len(row), len(COLORS)):
+            group = row[start : start + len(COLORS)]
+            suffix = "" if len(row) <= len(COLORS) else f"_{start // len(COLORS) + 1}"
+            series = {c.method: [float(v) for v in c.inliers] for c in group}
+            image = line_plot(
+                series,
+                (900, 420),
+                title=f"{seq}: essential-matrix inliers",
+                ylabel="inliers to previous frame",
+            )
+            _write_png(plots / f"{seq}_inliers{suffix}.png", image)
+            aligned = {c.method: c.aligned for c in group if c.aligned is not None}
+            reference = next((c.reference for c in group if c.reference is not None), None)
+            if aligned and reference is not None:
+                longest = max(group, key=lambda c: -1 if c.reference is None else len(c.reference))
+                image = trajectory_plot(
+                    longest.reference, aligned, title=f"{seq}: aligned trajectories (Sim(3))"
+                )
+                _write_png(plots / f"{seq}_trajectories{suffix}.png", image)
+
+
+def evaluate(
+    sequences: Sequence[str | Path],
+    out: str | Path,
+    *,
+    methods: Sequence[str] = DEFAULT_METHODS,
+    degradations: Sequence[str] = (),
+    recorded: bool = True,
+    ground_truth: Sequence[str | Path] = (),
+    vo_cmd: str | None = None,
+    trials: int = 1,
+    jobs: int = 1,
+    timeout: float = 600.0,
+    fps: float = 20.0,
+    max_diff: float = 0.02,
+    seed: int = 0,
+    device: str = "auto",
+    overwrite: bool = False,
+) -> EvaluationReport:
+    """Enhance, measure and (with ``vo_cmd``) run VO on every sequence x method.
+
+    ``sequences``: anything :func:`hdrvo_cli.frames.open_source` reads (folders, DSO/EuRoC
+    layouts, videos); ``degradations``: names from :data:`hdrvo_cli.degrade.DEGRADATIONS`
+    added as extra rows (``recorded=False`` drops the as-recorded rows); ``vo_cmd``: a
+    template (see :mod:`hdrvo_cli.vo.runner`); ``fps``: frame rate assumed for sources
+    without timestamps; ``max_diff``: timestamp association tolerance in seconds. Methods
+    whose enhancer cannot be created (e.g. a network without weights) raise
+    :class:`HdrvoError` before any work starts, as does an existing ``results.json`` without
+    ``overwrite``.
+    """
+    out = Path(out)
+    methods = list(dict.fromkeys(methods))
+    if not methods:
+        raise HdrvoError("no methods given")
+    if trials < 1 or jobs < 1:
+        raise HdrvoError("--trials and --jobs must be at least 1")
+    if vo_cmd is not None:
+        check_template(vo_cmd)
+    specs = sequence_specs(
+        sequences, ground_truth=ground_truth, degradations=degradations, recorded=recorded
+    )
+    _check_outputs(out, overwrite)
+    enhancers = _enhancers(methods, device)
+    out.mkdir(parents=True, exist_ok=True)
+    cells: dict[tuple[str, str], Cell] = {}
+    queued: list[tuple[Cell, SequenceSpec, VoInput, list[VoJob]]] = []
+    for spec in specs:
+        source = _degraded_input(spec, out, seed)
+        for method in methods:
+            options = enhancer_options(method, device=device)
+            folder = _enhanced(source, spec, method, enhancers[method], out, options)
+            summary, inliers = _frontend(folder, spec)
+            cell = cells[spec.name, method] = Cell(spec.name, method, summary, inliers)
+            if vo_cmd is None:
+                continue
+            root = out / "vo" / spec.name / method
+            vo_input = _vo_input(folder, spec, root / "input", fps)
+            batch = [VoJob(vo_cmd, vo_input, root / f"trial_{k}", method, k) for k in range(trials)]
+            queued.append((cell, spec, vo_input, batch))
+    if queued:
+        all_jobs = [job for *_, batch in queued for job in batch]
+        with progress_bar(unit="runs/s") as bar:
+            task = bar.add_task("VO", total=len(all_jobs))
+            runs = iter(
+                run_jobs(
+                    all_jobs, workers=jobs, timeout=timeout, on_done=lambda _: bar.advance(task)
+                )
+            )
+        for cell, spec, vo_input, batch in queued:
+            cell.runs = [next(runs) for _ in batch]
+            _score(cell, spec, vo_input, max_diff)
+    report = EvaluationReport(
+        out,
+        [s.name for s in specs],
+        methods,
+        cells,
+        vo=vo_cmd is not None,
+        ground_truth=any(s.ground_truth for s in specs),
+    )
+    extra = {
+        "sequences": [
+            {
+                "name": s.name,
+                "source": str(s.origin),
+                "degradation": s.degradation,
+                "ground_truth": None if s.ground_truth is None else str(s.ground_truth),
+            }
+            for s in specs
+        ],
+        "methods": methods,
+        "vo_cmd": vo_cmd,
+        "trials": trials,
+        "min_inliers": MIN_INLIERS,
+    }
+    _write_outputs(report, extra)
+    return report
+
+
+DEFAULT_METRICS_NOTE = (
+    "front-end: ORB matches to the previous frame, RANSAC essential-matrix inliers; VO: ATE "
+    "after Sim(3) alignment, '-' = no trajectory. Details: {out}/results.json"
+)
+
+
+def format_value(value: float | None, metric: str) -> str:
+    """Table text: "-" for a failed VO cell, else a rounded number."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return f"{value:.2f}" if metric == "ate_percent" else f"{value:.1f}"
+
+
+def best_columns(row: Sequence[float | None], metric: str) -> set[int]:
+    """Indices of the best value(s) in a table row (ties all count; None never wins)."""
+    values = [(i, v) for i, v in enumerate(row) if v is not None and not math.isnan(v)]
+    if not values:
+        return set()
+    higher = METRICS[metric][1]
+    best = (max if higher else min)(v for _, v in values)
+    return {i for i, v in values if math.isclose(v, best, rel_tol=1e-9, abs_tol=1e-12)}
