@@ -126,18 +126,18 @@ def sine_weights(num: int, order: float = 5.0, percentile: float = 0.7) -> np.nd
 
 
 def scharr_squared_norm(image: np.ndarray) -> np.ndarray:
-    """``(H, W)`` float32 [0, 1] to the squared Scharr/32 gradient norm, float64 (levels/px)^2."""
-    scaled = np.ascontiguousarray(image, dtype=np.float64) * 255.0
-    gx = cv2.Scharr(scaled, cv2.CV_64F, 1, 0) / 32.0
-    gy = cv2.Scharr(scaled, cv2.CV_64F, 0, 1) / 32.0
+    """``(H, W)`` float32 [0, 1] to the squared Scharr/32 gradient norm, float32 (levels/px)^2."""
+    scaled = np.ascontiguousarray(image, dtype=np.float32) * np.float32(255.0 / 32.0)
+    gx = cv2.Scharr(scaled, cv2.CV_32F, 1, 0)
+    gy = cv2.Scharr(scaled, cv2.CV_32F, 0, 1)
     return gx * gx + gy * gy
 
 
 def percentile_weighted_sum(
     values: np.ndarray, order: float = 5.0, percentile: float = 0.7
 ) -> float:
-    """Sort ``values`` (any shape) ascending and sum them with :func:`sine_weights`."""
-    ordered = np.sort(np.asarray(values, dtype=np.float64).ravel())
+    """Sort ``values`` (any shape) ascending and sum them with :func:`sine_weights` (float64)."""
+    ordered = np.sort(np.asarray(values).ravel())
     return float(np.dot(ordered, sine_weights(ordered.size, order, percentile)))
 
 

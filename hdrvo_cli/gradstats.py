@@ -295,8 +295,7 @@ def plot_stats(stats: GradStats, size: tuple[int, int] = (800, 400)) -> np.ndarr
 def _fmt(value: float | None, signed: bool = False) -> str:
     if value is None:
         return "-"
-    sign = "+" if signed else ""
-    return f"{value:{sign},.1f}" if abs(value) >= 1000 else f"{value:{sign}.4g}"
+    return f"{value:{'+' if signed else ''}.5g}"
 
 
 def render_tables(stats: GradStats, per_frame: bool = True) -> list[Table]:

@@ -173,8 +173,8 @@ def _legend_size(names: Sequence[str]) -> tuple[int, int]:
 def _free_corner(
     names: Sequence[str], area: tuple[int, int, int, int], points: Sequence[tuple[int, int]]
 ) -> tuple[int, int]:
-    """(right, top) of the legend in the corner of ``area`` (x0, y0, x1, y1) that hides the
-    fewest drawn ``points``; top-right wins ties."""
+    """(right, top) of the legend in ``area`` (x0, y0, x1, y1): of its corners and the middles
+    of its sides, the place hiding the fewest drawn ``points`` (top-right wins ties)."""
     box_w, box_h = _legend_size(names)
     xy = np.array(points, dtype=np.int64).reshape(-1, 2)
 
@@ -184,8 +184,8 @@ def _free_corner(
         return int((inside_x & (xy[:, 1] >= top) & (xy[:, 1] <= top + box_h)).sum())
 
     x0, y0, x1, y1 = area
-    corners = [(x1, y0), (x0 + box_w, y0), (x1, y1 - box_h), (x0 + box_w, y1 - box_h)]
-    return min(corners, key=hidden)
+    tops = (y0, y1 - box_h, (y0 + y1 - box_h) // 2)
+    return min([(right, top) for top in tops for right in (x1, x0 + box_w)], key=hidden)
 
 
 def _legend(
