@@ -1,0 +1,153 @@
+"""Every bad-input path of ``hdrvo enhance``: exit status 2, one ``hdrvo: error:`` line that
+names the problem, no traceback, and no output left behind where none should be."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from io_support import copy_frames
+
+from hdrvo_cli.cli import main
+
+HDRVO = [sys.executable, "-c", "from hdrvo_cli.cli import main; main()"]
+
+
+def _enhance(*args, input=None):
+    return CliRunner().invoke(main, ["enhance", *map(str, args), "--no-progress"], input=input)
+
+
+def _assert_error(result, *fragments):
+    assert result.exit_code == 2, result.output
+    assert "Traceback" not in result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    errors = [line for line in result.stderr.splitlines() if line.startswith("hdrvo: error:")]
+    assert len(errors) == 1, result.stderr
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+
+
+@pytest.fixture
+def frames(euroc_dir, tmp_path):
+    """A folder of three real 752x480 EuRoC frames."""
+    copy_frames(euroc_dir, tmp_path / "in", 3)
+    return tmp_path / "in"
+
+
+def test_missing_input(tmp_path):
+    _assert_error(_enhance(tmp_path / "nope", tmp_path / "out"), "input not found", "nope")
+    assert not (tmp_path / "out").exists()
+
+
+def test_empty_input(tmp_path):
+    (tmp_path / "empty").mkdir()
+    _assert_error(_enhance(tmp_path / "empty", tmp_path / "out"), "no images in", "empty")
+
+
+def test_empty_folder_hints_at_images_subfolder(slider_dir, tmp_path):
+    _assert_error(_enhance(slider_dir, tmp_path / "out"), "did you mean", "images")
+
+
+def test_unsupported_input(tmp_path):
+    (tmp_path / "notes.txt").write_text("hello")
+    _assert_error(_enhance(tmp_path / "notes.txt", tmp_path / "out"), "unsupported input")
+
+
+def test_corrupt_frame_stops_and_names_the_file(frames, tmp_path):
+    bad = sorted(frames.iterdir())[1]
+    bad.write_bytes(bad.read_bytes()[:300])
+    _assert_error(_enhance(frames, tmp_path / "out", "-m", "none"), "cannot decode", bad.name)
+    assert len(list((tmp_path / "out").iterdir())) == 1  # the frame before it, complete
+
+
+def test_skip_bad_continues(frames, tmp_path):
+    bad = sorted(frames.iterdir())[1]
+    bad.write_bytes(b"\x89PNG not really")
+    result = _enhance(frames, tmp_path / "out", "-m", "none", "--skip-bad")
+    assert result.exit_code == 0, result.output
+    assert f"skipping cannot decode image {bad}" in result.stderr
+    assert "skipped 1 unreadable" in result.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(
+        p.name for p in frames.iterdir() if p != bad
+    )
+
+
+def test_mixed_resolutions(frames, tmp_path):
+    cv2.imwrite(str(frames / "zzz_small.png"), np.zeros((240, 376), np.uint8))
+    _assert_error(_enhance(frames, tmp_path / "out", "-m", "none"), "zzz_small.png", "376x240")
+
+
+def test_output_inside_input(frames):
+    _assert_error(_enhance(frames, frames / "out"), "is inside the input")
+    _assert_error(_enhance(frames, frames), "is inside the input")
+    assert not (frames / "out").exists()
+
+
+def test_input_inside_output(frames, tmp_path):
+    _assert_error(_enhance(frames, tmp_path, "--overwrite"), "is inside the output")
+
+
+def test_output_exists_is_refused_without_overwrite(frames, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    cv2.imwrite(str(out / "keep.png"), np.zeros((2, 2), np.uint8))
+    before = {p.name: p.read_bytes() for p in frames.iterdir()}
+    _assert_error(_enhance(frames, out), "already exists", "--overwrite")
+    assert [p.name for p in out.iterdir()] == ["keep.png"]
+    (tmp_path / "v.mkv").write_bytes(b"old")
+    _assert_error(_enhance(frames, tmp_path / "v.mkv"), "already exists")
+    assert (tmp_path / "v.mkv").read_bytes() == b"old"
+    result = _enhance(frames, tmp_path / "v.mkv", "--overwrite", "-m", "none")
+    assert result.exit_code == 0 and (tmp_path / "v.mkv").stat().st_size > 1000
+    assert {p.name: p.read_bytes() for p in frames.iterdir()} == before  # input untouched
+
+
+def test_unknown_model(frames, tmp_path):
+    _assert_error(_enhance(frames, tmp_path / "out", "-m", "magic"), "unknown model 'magic'")
+    _assert_error(_enhance(frames, tmp_path / "out", "-m", "w.pt"), "weights file not found")
+    assert not (tmp_path / "out").exists()
+
+
+def test_unwritable_output(frames, tmp_path):
+    (tmp_path / "file").write_text("a file, not a folder")
+    _assert_error(_enhance(frames, tmp_path / "file" / "out", "-m", "none"), "file")
+
+
+def test_full_disk_on_stdout(frames):
+    with open("/dev/full", "wb") as full:
+        result = subprocess.run(
+            HDRVO + ["enhance", str(frames), "-", "-m", "none", "--no-progress"],
+            stdout=full,
+            stderr=subprocess.PIPE,
+        )
+    stderr = result.stderr.decode()
+    assert result.returncode == 2 and "Traceback" not in stderr, stderr
+    assert "hdrvo: error: no space left on device" in stderr
+
+
+def test_incompatible_output_options(frames, tmp_path):
+    _assert_error(
+        _enhance(frames, tmp_path / "out", "--format", "jpg", "--bit-depth", "16"), "16-bit"
+    )
+    _assert_error(_enhance(frames, tmp_path / "v.mkv", "--resume"), "--resume needs a folder")
+    _assert_error(_enhance(frames, tmp_path / "v.mp4", "--bit-depth", "16"), ".mkv or .avi")
+    _assert_error(_enhance(frames, tmp_path / "v.mp4", "--lossy", "--bit-depth", "16"), "8-bit")
+
+
+def test_corrupt_containers(tmp_path):
+    (tmp_path / "bad.zip").write_bytes(b"PK not a zip")
+    _assert_error(_enhance(tmp_path / "bad.zip", tmp_path / "out"), "cannot open zip", "bad.zip")
+    (tmp_path / "bad.mp4").write_bytes(b"\x00" * 4096)
+    _assert_error(_enhance(tmp_path / "bad.mp4", tmp_path / "out"), "cannot read video")
+
+
+def test_bad_y4m_on_stdin(tmp_path):
+    _assert_error(_enhance("-", tmp_path / "out", input=b""), "standard input is empty")
+    _assert_error(_enhance("-", tmp_path / "o2", input=b"P5 6 4 255\n"), "not a y4m stream")
+    stream = b"YUV4MPEG2 W4 H2 F10:1 Cmono\nFRAME\n" + bytes(8) + b"FRAME\n" + bytes(5)
+    _assert_error(_enhance("-", tmp_path / "o3", "-m", "none", input=stream), "truncated")
+    assert len(list((tmp_path / "o3").iterdir())) == 1
