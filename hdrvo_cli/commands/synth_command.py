@@ -1,0 +1,55 @@
+"""``hdrvo synth``: render training illumination sets and test sequences with Mitsuba 3."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+
+def _size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter(f"expected WIDTHxHEIGHT, e.g. 376x240, got {value!r}") from None
+    return width, height
+
+
+@click.group("synth", epilog="Needs the [synth] extra: pip install 'hdrvo[synth]'.")
+def command() -> None:
+    """Physically based synthetic data: per-light Mitsuba layers through a camera model."""
+
+
+@command.command("sets", epilog="Example: hdrvo synth sets data/train --scenes 40 --seed 1")
+@click.argument("out", metavar="OUT")
+@click.option("--scenes", type=click.IntRange(1), default=20, show_default=True,
+              help="Random rooms to render.")
+@click.option("--first", type=click.IntRange(0), default=0, show_default=True,
+              help="Index of the first scene (to add scenes to an existing set).")
+@click.option("--poses", type=click.IntRange(2), default=8, show_default=True,
+              help="Poses per scene, along a short smooth path.")
+@click.option("--setups", type=click.IntRange(2), default=5, show_default=True,
+              help="Lighting setups (+ cameras) per scene, one subfolder each.")
+@click.option("--size", default="376x240", show_default=True, callback=_size,
+              help="Render size WIDTHxHEIGHT.")
+@click.option("--spp", type=click.IntRange(1), default=16, show_default=True,
+              help="Samples per pixel per light layer.")
+@click.option("--fov", type=float, default=75.0, show_default=True,
+              help="Horizontal field of view in degrees.")
+@click.option("--split", type=click.Choice(["train", "test"]), default="train",
+              show_default=True, help="Scene/texture pool; test is held out from training.")
+@click.option("--variant", default="llvm_ad_rgb", show_default=True, help="Mitsuba variant.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--resume", is_flag=True, help="Skip scenes already complete in OUT.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing OUT.")
+def sets(out: str, scenes: int, first: int, poses: int, setups: int, size: tuple[int, int],
+         spp: int, fov: float, split: str, variant: str, seed: int, resume: bool,
+         overwrite: bool) -> None:
+    """Illumination sets in OUT: per scene, one subfolder per lighting setup (for augment)."""
+    from ..synth.sets import render_illumination_sets
+
+    summary = render_illumination_sets(
+        out, scenes=scenes, first=first, poses=poses, setups=setups, width=size[0],
+        height=size[1], spp=spp, fov=fov, seed=seed, split=split, variant=variant,
+        overwrite=overwrite, resume=resume)
+    click.echo(json.dumps(summary))
