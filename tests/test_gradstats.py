@@ -349,3 +349,19 @@ def test_cli_help_states_operator_and_scale() -> None:
     assert result.exit_code == 0
     text = " ".join(result.output.split())
     assert "Sobel filter divided by 8" in text and "0-255 scale" in text
+
+
+def test_cli_zip_against_folder(pair: tuple[Path, Path], tmp_path: Path) -> None:
+    """Any frame source works on either side: a zip of the frames equals the folder."""
+    import zipfile
+
+    cam0, _ = pair
+    archive = tmp_path / "images.zip"
+    with zipfile.ZipFile(archive, "w") as zf:
+        for path in sorted(cam0.iterdir()):
+            zf.write(path, path.name)
+    result = _run(archive, cam0, "--json", "-")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert len(data["frames"]) == 8
+    assert all(f["ratio"] == pytest.approx(1.0) for f in data["frames"])

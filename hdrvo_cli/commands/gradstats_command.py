@@ -39,7 +39,8 @@ _METRIC_OPTIONS = {
     help="With OTHER: a PNG per frame of ||grad OTHER|| - ||grad IN||, jet at +-30 levels/px.",
 )
 @click.option("--plot", metavar="FILE.png", help="Plot the metric over the frames (one or both).")
-@click.option("--plot-size", default="800x400", show_default=True, callback=size_callback,
+@click.option("--plot-size", metavar="WxH", default="800x400", show_default=True,
+              callback=size_callback,
               help="Plot size in pixels, WIDTHxHEIGHT.")
 @click.option("--summary-only", is_flag=True, help="Print the summary table, not every frame.")
 @click.option("--skip-bad", is_flag=True, help="Skip unreadable frames instead of stopping.")
