@@ -1,0 +1,145 @@
+"""``hdrvo evaluate`` end to end on a tiny real sequence, with a fake VO that succeeds, fails,
+hangs and loses track."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from hdrvo_cli.cli import main
+from hdrvo_cli.errors import HdrvoError
+from hdrvo_cli.evaluate import best_columns, evaluate, sequence_specs
+from hdrvo_cli.vo.runner import check_template
+
+FAKE_VO = Path(__file__).with_name("fake_vo.py")
+
+
+@pytest.fixture
+def tiny_slider(slider_dir, tmp_path) -> Path:
+    """14 slider frames in the RPG layout (images/, images.txt, calib.txt, groundtruth.txt)."""
+    root = tmp_path / "slider_tiny"
+    (root / "images").mkdir(parents=True)
+    lines = (slider_dir / "images.txt").read_text().splitlines()[30:44]
+    for line in lines:
+        name = line.split()[1]
+        shutil.copy(slider_dir / name, root / name)
+    (root / "images.txt").write_text("\n".join(lines) + "\n")
+    for name in ("calib.txt", "groundtruth.txt"):
+        shutil.copy(slider_dir / name, root / name)
+    return root
+
+
+def _template(gt: Path) -> str:
+    return (
+        f"{sys.executable} {FAKE_VO} --times {{times}} --gt {gt} --out {{traj}} "
+        "--method {method} --fail ghe --hang clahe --partial normalize"
+    )
+
+
+def test_evaluate_end_to_end_with_failing_and_hanging_vo(tiny_slider, tmp_path):
+    out = tmp_path / "eval"
+    template = _template(tiny_slider / "groundtruth.txt")
+    args = [
+        "evaluate", str(tiny_slider / "images"), "--out", str(out),
+        "--methods", "none,ghe,clahe,normalize", "--vo-cmd", template, "--timeout", "2",
+        "--jobs", "2",
+    ]  # fmt: skip
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    ate_table = result.stdout.split("ATE RMSE")[1]
+    row = next(line for line in ate_table.splitlines() if "slider_tiny" in line)
+    cells_shown = [c.strip() for c in row.strip("│ ").split("│")]
+    assert cells_shown[2:4] == ["-", "-"] and float(cells_shown[1]) > 0  # ghe failed, clahe hung
+
+    results = json.loads((out / "results.json").read_text())
+    cells = {c["method"]: c for c in results["cells"]}
+    assert results["sequences"][0]["name"] == "slider_tiny"
+    good = cells["none"]["vo"]
+    assert good["runs"][0]["status"] == "ok" and good["tracked_percent"] == 100.0
+    assert 0.0 < good["ate_percent"] < 20.0  # fake VO adds 5 mm noise at scale 0.3
+    failed = cells["ghe"]["vo"]
+    assert failed["runs"][0]["status"] == "failed" and failed["ate_percent"] is None
+    trial = Path(failed["runs"][0]["out"])
+    assert "tracking lost" in (trial / "stderr.txt").read_text()
+    assert "fake VO" in (trial / "stdout.txt").read_text()
+    assert json.loads((trial / "run.json").read_text())["returncode"] == 3
+    hung = cells["clahe"]["vo"]
+    assert hung["runs"][0]["status"] == "timeout" and hung["tracked_percent"] is None
+    partial = cells["normalize"]["vo"]
+    assert partial["tracked_percent"] == pytest.approx(50.0, abs=8)
+
+    for cell in results["cells"]:
+        assert len(cell["inliers_per_frame"]) == 14
+        assert cell["frontend"]["tracked_share"] > 0.9  # slider frames as recorded track
+    table = list(csv.reader((out / "table_ate_percent.csv").open()))
+    assert table[0] == ["sequence", "none", "ghe", "clahe", "normalize"]
+    assert table[1][2] == "" and table[1][3] == "" and float(table[1][1]) > 0
+    assert (out / "frontend.csv").is_file() and (out / "vo.csv").is_file()
+    for png in ("slider_tiny_inliers.png", "slider_tiny_trajectories.png"):
+        assert (out / "plots" / png).stat().st_size > 1000
+    vo_input = out / "vo" / "slider_tiny" / "none" / "input"
+    assert len(list((vo_input / "images").iterdir())) == 14
+    assert (vo_input / "camera.txt").read_text().startswith("RadTan 335.41")
+    assert len((vo_input / "times.txt").read_text().splitlines()) == 14
+
+
+def test_rerun_reuses_the_enhanced_cache_and_refuses_to_overwrite(tiny_slider, tmp_path):
+    out = tmp_path / "eval"
+    evaluate([tiny_slider / "images"], out, methods=["none", "clahe"], degradations=["dark"])
+    enhanced = out / "enhanced" / "slider_tiny+dark" / "clahe"
+    stamp = {p.name: p.stat().st_mtime_ns for p in enhanced.iterdir()}
+    with pytest.raises(HdrvoError, match="--overwrite"):
+        evaluate([tiny_slider / "images"], out, methods=["none", "clahe"], degradations=["dark"])
+    report = evaluate(
+        [tiny_slider / "images"], out, methods=["none", "clahe"], degradations=["dark"],
+        overwrite=True,
+    )  # fmt: skip
+    assert {p.name: p.stat().st_mtime_ns for p in enhanced.iterdir()} == stamp
+    assert report.sequences == ["slider_tiny", "slider_tiny+dark"]
+    assert report.metrics() == ["tracked_share", "inliers"]
+    dark = report.cells["slider_tiny+dark", "none"].frontend
+    recorded = report.cells["slider_tiny", "none"].frontend
+    assert dark["keypoints"] < recorded["keypoints"]  # the degradation was applied
+    assert report.cells["slider_tiny+dark", "clahe"].frontend["keypoints"] > dark["keypoints"]
+
+
+def test_bad_requests_fail_before_any_work(tiny_slider, tmp_path):
+    out = tmp_path / "eval"
+    with pytest.raises(HdrvoError, match="unknown model 'sharpen'"):
+        evaluate([tiny_slider / "images"], out, methods=["none", "sharpen"])
+    with pytest.raises(HdrvoError, match="unknown placeholder"):
+        evaluate([tiny_slider / "images"], out, methods=["none"], vo_cmd="dso files={frames}")
+    with pytest.raises(HdrvoError, match="unknown degradation"):
+        evaluate([tiny_slider / "images"], out, methods=["none"], degradations=["foggy"])
+    weights = tmp_path / "missing.pt"
+    with pytest.raises(HdrvoError, match="missing.pt"):
+        evaluate([tiny_slider / "images"], out, methods=["none", str(weights)])
+    assert not out.exists()
+    result = CliRunner().invoke(main, ["evaluate", str(tmp_path / "nope"), "--out", str(out)])
+    assert result.exit_code == 2 and "hdrvo: error: sequence not found" in result.output
+
+
+def test_sequence_names_and_ground_truth_discovery(tiny_slider, euroc_dir):
+    specs = sequence_specs([tiny_slider / "images", euroc_dir], degradations=["light-off"])
+    assert [s.name for s in specs] == [
+        "slider_tiny", "slider_tiny+light-off", "euroc_v1_01_micro", "euroc_v1_01_micro+light-off",
+    ]  # fmt: skip
+    assert specs[0].ground_truth == tiny_slider / "groundtruth.txt"
+    assert specs[2].ground_truth == euroc_dir / "groundtruth.txt"
+    with pytest.raises(HdrvoError, match="2 sequences"):
+        sequence_specs([tiny_slider, euroc_dir], ground_truth=[tiny_slider / "groundtruth.txt"])
+
+
+def test_template_checks_and_best_columns():
+    check_template("dso_dataset files={images} calib={calib} mode=1 nogui=1")
+    with pytest.raises(HdrvoError, match="empty"):
+        check_template("  ")
+    assert best_columns([1.0, None, 3.0, 3.0], "tracked_percent") == {2, 3}
+    assert best_columns([1.5, None, 0.7], "ate_percent") == {2}
+    assert best_columns([None, None], "ate_percent") == set()
