@@ -44,14 +44,17 @@ def main() -> int:
     parser.add_argument("--scale", type=float, default=0.3)
     args = parser.parse_args()
     print(f"fake VO for method {args.method!r}")
-    if args.method in args.fail.split(","):
+    def listed(names: str) -> bool:
+        return args.method in {n for n in names.split(",") if n}
+
+    if listed(args.fail):
         print("fake VO: tracking lost during initialization", file=sys.stderr)
         return 3
-    if args.method in args.hang.split(","):
+    if listed(args.hang):
         time.sleep(3600)
     times = _load(args.times, 2)[:, 1]
     gt = _load(args.gt, 8)
-    if args.method in args.partial.split(","):
+    if listed(args.partial):
         times = times[: len(times) // 2]
     positions = np.stack([np.interp(times, gt[:, 0], gt[:, k]) for k in (1, 2, 3)], axis=1)
     rng = np.random.default_rng(zlib.crc32(args.method.encode()))
