@@ -72,7 +72,8 @@ class EnhanceReport:
     ``seconds`` and ``fps``: wall time and written frames per second; ``gradient_in`` /
     ``gradient_out``: mean gradient information g (the paper's metric, see
     :mod:`hdrvo_cli.gradients`) of the written frames before and after enhancement;
-    ``gradient_gain``: gradient_out / gradient_in - 1 (None without frames or with g_in 0).
+    ``gradient_gain``: gradient_out / gradient_in - 1 (all three None without frames, with
+    ``stats=False``, or, for the gain, when gradient_in is 0).
     """
 
     source: str
@@ -135,6 +136,7 @@ def enhance_sequence(
     resume: bool = False,
     fps: float | None = None,
     y4m_colour: str = "mono",
+    stats: bool = True,
     progress: bool = True,
 ) -> EnhanceReport:
     """Enhance every frame of ``src`` with ``model`` and write the gray results to ``dst``.
@@ -144,8 +146,10 @@ def enhance_sequence(
     ``model``: a registered name, a weights file path, or an :class:`Enhancer`. Enhancer
     options are passed only where they apply (see :func:`enhancer_options`). Output pixels:
     the enhanced float image rounded to ``bit_depth`` bits, so 16-bit input written at 8 bits
-    maps v/65535 -> round(255 v/65535). One frame is in memory at a time. A rich progress bar
-    goes to stderr when ``progress``. Raises :class:`HdrvoError` on bad input or output.
+    maps v/65535 -> round(255 v/65535). ``stats``: measure the gradient information of every
+    written frame before and after (two Sobel passes each). One frame is in memory at a time.
+    A rich progress bar goes to stderr when ``progress``. Raises :class:`HdrvoError` on bad
+    input or output.
     """
     if isinstance(model, Enhancer):
         enhancer = model
@@ -173,8 +177,9 @@ def enhance_sequence(
                 task = bar.add_task("enhance", total=source.count)
                 for frame in enhance_frames(inputs, enhancer, reset_every, skip=sink.resumed):
                     sink.write(frame)
-                    g_in.append(gradient_information(to_gray(inputs.frame.image)))
-                    g_out.append(gradient_information(frame.image))
+                    if stats:
+                        g_in.append(gradient_information(to_gray(inputs.frame.image)))
+                        g_out.append(gradient_information(frame.image))
                     bar.update(task, completed=sink.written + sink.kept + source.skipped)
     seconds = time.perf_counter() - started
     mean_in = float(np.mean(g_in)) if g_in else None

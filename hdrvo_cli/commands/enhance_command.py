@@ -110,6 +110,12 @@ def _log_to_stderr() -> logging.Logger:
 @click.option("--skip-bad", is_flag=True, help="Skip unreadable frames instead of stopping.")
 @click.option("--overwrite", is_flag=True, help="Replace an existing output.")
 @click.option("--resume", is_flag=True, help="Keep frames an earlier run wrote (folder output).")
+@click.option(
+    "--stats/--no-stats",
+    default=True,
+    show_default=True,
+    help="Report the mean gradient-information gain (costs two Sobel passes/frame).",
+)
 @click.option("--progress/--no-progress", default=True, help="Progress bar on stderr.")
 def command(src: str, dst: str, model: str, format_: str | None, bit_depth: str, **options):
     """Enhance every frame of IN with --model and write gray frames to OUT.
