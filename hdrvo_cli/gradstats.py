@@ -210,25 +210,43 @@ def measure(
 
 
 class GainMeter:
-    """Running per-frame gain metric(output) / metric(input), e.g. for the enhance log."""
+    """Running per-frame gain metric(output) / metric(input), e.g. for the enhance log.
+
+    Keeps the per-frame ratios (``ratios``, frames with metric(input) = 0 left out) and the
+    metric of every input and output frame (``values_in``, ``values_out``).
+    """
 
     def __init__(self, metric: str = "paper", **params: float) -> None:
         self.metric = get_metric(metric)
         self.params = {**self.metric.defaults, **params}
         self.ratios: list[float] = []
+        self.values_in: list[float] = []
+        self.values_out: list[float] = []
 
     def add(self, image_in: np.ndarray, image_out: np.ndarray) -> float | None:
         """Add one pair of ``(H, W)`` float32 [0, 1] frames; returns its gain (None if g(in)=0)."""
         stat = FrameStat(0, "", self.metric(image_in, **self.params))
         stat.other = self.metric(image_out, **self.params)
+        self.values_in.append(stat.value)
+        self.values_out.append(stat.other)
         if stat.ratio is not None:
             self.ratios.append(stat.ratio)
         return stat.ratio
 
     @property
     def mean(self) -> float | None:
-        """Mean gain over the frames added so far (frames with g(in) = 0 left out)."""
+        """Mean per-frame gain over the frames added so far (None before any defined gain)."""
         return statistics.fmean(self.ratios) if self.ratios else None
+
+    @property
+    def mean_in(self) -> float | None:
+        """Mean metric of the input frames (None before the first frame)."""
+        return statistics.fmean(self.values_in) if self.values_in else None
+
+    @property
+    def mean_out(self) -> float | None:
+        """Mean metric of the output frames (None before the first frame)."""
+        return statistics.fmean(self.values_out) if self.values_out else None
 
 
 def mean_gain(

@@ -123,8 +123,10 @@ def test_gain_meter_and_mean_gain(euroc_dir: Path) -> None:
     meter = GainMeter()
     gains = [meter.add(a, b) for a, b in zip(frames, dark, strict=True)]
     assert meter.mean == pytest.approx(np.mean(gains))
+    assert meter.mean_in == pytest.approx(np.mean([gradient_information(im) for im in frames]))
+    assert meter.mean_out == pytest.approx(np.mean([gradient_information(im) for im in dark]))
     assert mean_gain(frames, dark) == pytest.approx(meter.mean)
-    assert GainMeter().mean is None
+    assert GainMeter().mean is None and GainMeter().mean_in is None
     with pytest.raises(HdrvoError, match="differ in length"):
         mean_gain(frames, dark[:2])
 
