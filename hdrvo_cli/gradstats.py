@@ -74,6 +74,12 @@ class GradStats:
     def compared(self) -> bool:
         return len(self.sources) == 2
 
+    def labels(self) -> list[str]:
+        """Short names of the sources for tables and plots: the last path part, or the whole
+        path where those coincide."""
+        labels = [Path(s).name or s for s in self.sources]
+        return labels if len(set(labels)) == len(labels) else list(self.sources)
+
     def columns(self) -> list[str]:
         """Value columns: ``<metric>_in`` and, when compared, ``<metric>_other``, ratio, diff."""
         if not self.compared:
@@ -297,13 +303,10 @@ def _check_outside(folder: Path, sources: Iterable[str]) -> None:
 
 def plot_stats(stats: GradStats, size: tuple[int, int] = (800, 400)) -> np.ndarray:
     """The metric per frame of each sequence: ``(H, W, 3)`` float32 RGB in [0, 1]."""
-    labels = [Path(s).name or s for s in stats.sources]
-    if len(set(labels)) < len(labels):
-        labels = list(stats.sources)
     columns = stats.columns()[: len(stats.sources)]
     series = {
         label: [np.nan if v is None else v for v in stats.column(key)]
-        for label, key in zip(labels, columns, strict=True)
+        for label, key in zip(stats.labels(), columns, strict=True)
     }
     unit = get_metric(stats.metric).unit
     return line_plot(series, size, title=f"{stats.metric} gradient information per frame",
@@ -321,7 +324,7 @@ def render_tables(stats: GradStats, per_frame: bool = True) -> list[Table]:
     metric = get_metric(stats.metric)
     params = ", ".join(f"{k}={v:g}" for k, v in stats.params.items())
     caption = f"{metric.description}{'; ' + params if params else ''}; unit: {metric.unit}"
-    headers = [Path(s).name or s for s in stats.sources]
+    headers = stats.labels()
     if stats.compared:
         headers += ["ratio", "diff"]
     formats = [_fmt, _fmt, lambda v: "-" if v is None else f"{v:.3f}", lambda v: _fmt(v, True)]
