@@ -419,6 +419,8 @@ def gradstats(
     """
     if heatmaps is not None and other is None:
         raise HdrvoError("--heatmaps needs a second sequence (OTHER) to compare with")
+    if str(source) == "-" and str(other) == "-":
+        raise HdrvoError("IN and OTHER cannot both be standard input ('-')")
     if str(csv_path) == "-" and str(json_path) == "-":
         raise HdrvoError("only one of --csv and --json can write to stdout ('-')")
     get_metric(metric)

@@ -334,6 +334,11 @@ def test_cli_option_errors(pair: tuple[Path, Path], tmp_path: Path, extra, messa
     assert result.exit_code == 2 and message in result.stderr, result.output
 
 
+def test_cli_two_stdin_sources_refused() -> None:
+    result = _run("-", "-")
+    assert result.exit_code == 2 and "both be standard input" in result.stderr
+
+
 def test_cli_heatmaps_inside_input_refused(pair: tuple[Path, Path]) -> None:
     cam0, dark = pair
     result = _run(cam0, dark, "--heatmaps", cam0 / "heat")
