@@ -75,8 +75,8 @@ class Camera:
 
     def vignette(self, height: int, width: int) -> np.ndarray:
         """``(H, W)`` float32 relative illumination, 1 at the centre, 1 - vignetting at corners."""
-        y = (np.arange(height, dtype=np.float32) - (height - 1) / 2) / (height / 2)
-        x = (np.arange(width, dtype=np.float32) - (width - 1) / 2) / (width / 2)
+        y = np.linspace(-1.0, 1.0, height, dtype=np.float32) if height > 1 else np.zeros(1)
+        x = np.linspace(-1.0, 1.0, width, dtype=np.float32) if width > 1 else np.zeros(1)
         r2 = (x[None, :] ** 2 + y[:, None] ** 2) / 2.0
         return (1.0 - self.vignetting * r2).astype(np.float32)
 

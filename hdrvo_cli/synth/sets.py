@@ -24,7 +24,7 @@ from ..errors import HdrvoError
 from ..progress import progress_bar
 from .camera import AutoExposure, Camera, random_camera
 from .pngio import write_json, write_png
-from .render import LayerRenderer, combine_layers
+from .render import LayerRenderer, combine_layers, require_mitsuba
 from .scene import camera_region, random_scene
 from .trajectory import handheld_path
 
@@ -127,6 +127,7 @@ def render_illumination_sets(
         raise HdrvoError(f"split must be 'train' or 'test', not {split!r}")
     if scenes < 1 or poses < 2 or setups < 2:
         raise HdrvoError("need at least 1 scene, 2 poses and 2 setups per scene")
+    require_mitsuba(variant)  # fail in one line before any output exists
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not (overwrite or resume):
         raise HdrvoError(f"{out} is not empty (use --resume to continue or --overwrite)")
