@@ -372,3 +372,19 @@ def test_cli_zip_against_folder(pair: tuple[Path, Path], tmp_path: Path) -> None
     data = json.loads(result.stdout)
     assert len(data["frames"]) == 8
     assert all(f["ratio"] == pytest.approx(1.0) for f in data["frames"])
+
+
+def test_cli_y4m_on_stdin(pair: tuple[Path, Path]) -> None:
+    """``-`` reads a y4m stream from stdin (here the y4m that ``hdrvo enhance`` writes)."""
+    from click.testing import CliRunner
+
+    from hdrvo_cli.cli import main
+
+    runner = CliRunner()
+    piped = runner.invoke(main, ["enhance", str(pair[0]), "-", "--model", "none"])
+    assert piped.exit_code == 0, piped.stderr
+    result = runner.invoke(main, ["gradstats", "-", str(pair[0]), "--json", "-"],
+                           input=piped.stdout_bytes)
+    assert result.exit_code == 0, result.output
+    frames = json.loads(result.stdout)["frames"]
+    assert len(frames) == 8 and all(f["ratio"] == pytest.approx(1.0) for f in frames)
