@@ -63,8 +63,8 @@ def gradient_information(image: np.ndarray) -> float:
 def shim_magnitude(image: np.ndarray) -> np.ndarray:
     """Shim's normalized gradient magnitude m of ``(H, W)`` float32 [0, 1]: float32 in [0, 1].
 
-    5x5 Gaussian blur (sigma from the size, 1.1), raw 3x3 Sobel on the 0-255 scale, magnitude
-    divided by sqrt(2 * 16 * 255^2) and clamped at 1.
+    5x5 Gaussian blur (sigma 0: OpenCV's binomial [1 4 6 4 1] / 16), raw 3x3 Sobel on 0-255,
+    magnitude divided by sqrt(2 * 16 * 255^2) and clamped at 1.
     """
     scaled = np.ascontiguousarray(image, dtype=np.float32) * _SCALE
     blurred = cv2.GaussianBlur(scaled, (5, 5), 0)
