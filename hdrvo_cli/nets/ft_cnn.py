@@ -26,6 +26,7 @@ their public J-MOD2 code, ``models/DepthFCNModel.py``):
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 import torch
@@ -95,7 +96,7 @@ class VGG19Encoder(nn.Module):
         """Load the ``features.*`` tensors of a torchvision VGG19 state dict file (``.pth``)."""
         try:
             state = torch.load(path, map_location="cpu", weights_only=True)
-        except (OSError, RuntimeError, ValueError) as exc:
+        except (OSError, RuntimeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
             raise HdrvoError(f"cannot read VGG19 weights {path}: {exc}") from None
         if isinstance(state, dict) and "state_dict" in state:
             state = state["state_dict"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
@@ -104,7 +105,7 @@ def _read(path: Path, mmap: bool = False) -> dict:
         payload = torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
     except FileNotFoundError:
         raise HdrvoError(f"weights file not found: {path}") from None
-    except (OSError, RuntimeError, ValueError, EOFError) as exc:
+    except (OSError, RuntimeError, ValueError, EOFError, pickle.UnpicklingError) as exc:
         raise HdrvoError(f"cannot read weights file {path}: {str(exc).splitlines()[0]}") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise HdrvoError(f"{path} is not an hdrvo weights file (no '{FORMAT}' header)")
