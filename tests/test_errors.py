@@ -48,8 +48,10 @@ def test_empty_input(tmp_path):
     _assert_error(_enhance(tmp_path / "empty", tmp_path / "out"), "no images in", "empty")
 
 
-def test_empty_folder_hints_at_images_subfolder(slider_dir, tmp_path):
-    _assert_error(_enhance(slider_dir, tmp_path / "out"), "did you mean", "images")
+def test_empty_folder_hints_at_images_subfolder(frames, tmp_path):
+    (tmp_path / "seq").mkdir()
+    frames.rename(tmp_path / "seq" / "images")
+    _assert_error(_enhance(tmp_path / "seq", tmp_path / "out"), "did you mean", "images")
 
 
 def test_unsupported_input(tmp_path):

@@ -238,6 +238,21 @@ def test_euroc_layout_is_mirrored(euroc_dir, tmp_path):
     assert (out / "sensor.yaml").read_bytes() == (cam / "sensor.yaml").read_bytes()
 
 
+def test_rpg_listing_layout_is_mirrored(slider_dir, tmp_path):
+    with open_source(slider_dir) as source:
+        assert source.kind == "listed" and source.count == 87
+        frames = list(source)
+    assert frames[1].name == "frame_00000001.png"
+    assert frames[1].timestamp == pytest.approx(0.038766001)
+    _copy_through(slider_dir, tmp_path / "out", format="pgm")
+    out = tmp_path / "out"
+    assert {p.name for p in out.iterdir()} == {"images", "images.txt", "calib.txt"}
+    listing = (slider_dir / "images.txt").read_text().replace(".png", ".pgm")
+    assert (out / "images.txt").read_text() == listing
+    assert (out / "calib.txt").read_bytes() == (slider_dir / "calib.txt").read_bytes()
+    assert len(list((out / "images").glob("*.pgm"))) == 87
+
+
 def _dso(euroc_dir, root, count, zipped=False):
     from io_support import make_dso
 

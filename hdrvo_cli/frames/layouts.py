@@ -9,6 +9,8 @@
 * EuRoC camera folder: ``data/<stamp_ns>.png``, ``data.csv``, ``sensor.yaml``, found at the
   given path, under ``cam0/`` or under ``mav0/cam0/``; the output mirrors that relative path
   with ``data.csv`` (rows of the frames written) and ``sensor.yaml``.
+* RPG event-camera / TUM style: ``images/`` with ``images.txt`` (or ``rgb/`` with
+  ``rgb.txt``), rows ``t images/NAME``, and ``calib.txt``; mirrored the same way.
 """
 
 from __future__ import annotations
@@ -84,52 +86,81 @@ class DsoLayout:
 
 
 @dataclass
-class EurocLayout:
-    """An EuRoC camera folder ``<root>/<camera>/{data/, data.csv, sensor.yaml}``."""
+class ListedLayout:
+    """Images in a folder plus a listing of ``stamp<separator>[prefix]name`` rows.
+
+    EuRoC: ``<base>/data/`` and ``<base>/data.csv`` (nanosecond stamps, ``,``), with
+    ``sensor.yaml``; RPG / TUM: ``images/`` and ``images.txt`` (or ``rgb/`` and ``rgb.txt``,
+    seconds, space, names prefixed by the folder), with ``calib.txt``. ``base`` is the
+    listing's folder relative to ``root`` (``""``, ``cam0`` or ``mav0/cam0`` for EuRoC).
+    """
 
     root: Path
-    camera: str
-    csv_header: list[str]
-    stamps: dict[str, str]
-    kind: str = "euroc"
+    base: str
+    folder: str
+    listing: str
+    kind: str
+    separator: str
+    stamp_scale: float
+    copies: tuple[str, ...]
+    header: list[str] = field(default_factory=list)
+    stamps: dict[str, str] = field(default_factory=dict)
     names: list[str] = field(default_factory=list)
 
     @property
+    def prefix(self) -> str:
+        return "" if self.kind == "euroc" else self.folder + "/"
+
+    @property
     def images(self) -> Path:
-        return self.root / self.camera / "data"
+        return self.root / self.base / self.folder
+
+    def read_listing(self) -> None:
+        """Parse the listing: ``#`` lines are the header, other lines map names to stamps."""
+        for line in (self.root / self.base / self.listing).read_text().splitlines(True):
+            if line.startswith("#"):
+                self.header.append(line)
+                continue
+            sep = self.separator if self.separator.strip() else None
+            parts = line.strip().split(sep, 1)
+            if len(parts) == 2:
+                self.stamps[parts[1].strip().rsplit("/", 1)[-1]] = parts[0].strip()
 
     def timestamps(self, names: list[str]) -> list[float | None]:
-        """Seconds per image from data.csv's nanosecond stamps, matched by file name."""
+        """Seconds per image from the listing, matched by file name."""
         self.names = names
         missing = sum(name not in self.stamps for name in names)
         if missing:
-            csv = self.root / self.camera / "data.csv"
-            log.warning("%d images have no row in %s", missing, csv)
-        return [int(self.stamps[n]) * 1e-9 if n in self.stamps else None for n in names]
+            listing = self.root / self.base / self.listing
+            log.warning("%d images have no row in %s", missing, listing)
+        scale = self.stamp_scale
+        return [float(self.stamps[n]) * scale if n in self.stamps else None for n in names]
 
     def output_images(self, dst: Path) -> Path:
-        return dst / self.camera / "data"
+        return dst / self.base / self.folder
 
     def finish(self, dst: Path, written: list[WrittenFrame]) -> None:
-        """Write data.csv rows of the written frames (source names map to output names) and
-        copy sensor.yaml."""
-        out = dst / self.camera
+        """Write the listing's rows for the written frames (source names map to output
+        names) and copy the calibration files."""
+        out = dst / self.base
         by_index = {w.index: w.name for w in written}
         rows = [
-            f"{self.stamps[name]},{by_index[i]}\n"
+            f"{self.stamps[name]}{self.separator}{self.prefix}{by_index[i]}\n"
             for i, name in enumerate(self.names)
             if i in by_index and name in self.stamps
         ]
-        atomic_write(out / "data.csv", "".join(self.csv_header + rows).encode())
-        sensor = self.root / self.camera / "sensor.yaml"
-        if sensor.is_file():
-            atomic_write(out / "sensor.yaml", sensor.read_bytes())
+        atomic_write(out / self.listing, "".join(self.header + rows).encode())
+        for name in self.copies:
+            if (self.root / self.base / name).is_file():
+                atomic_write(out / name, (self.root / self.base / name).read_bytes())
 
     def describe(self) -> None:
-        log.info("EuRoC layout: mirroring %s/{data/, data.csv, sensor.yaml}", self.camera)
+        where = f"{self.base}/" if self.base else ""
+        files = ", ".join((f"{self.folder}/", self.listing) + self.copies)
+        log.info("%s layout: mirroring %s{%s}", self.kind, where, files)
 
 
-Layout = DsoLayout | EurocLayout
+Layout = DsoLayout | ListedLayout
 
 
 def _read_times(path: Path) -> tuple[list[tuple[str, str]], bool]:
@@ -156,7 +187,7 @@ def _read_euroc_csv(path: Path) -> tuple[list[str], dict[str, str]]:
 
 
 def detect_layout(path: Path) -> Layout | None:
-    """The DSO or EuRoC layout rooted at folder ``path``, or None for anything else."""
+    """The DSO, EuRoC or RPG/TUM layout rooted at folder ``path``, or None for anything else."""
     images = next((path / n for n in ("images", "images.zip") if (path / n).exists()), None)
     if images is not None and ((path / "times.txt").is_file() or (path / "camera.txt").is_file()):
         layout = DsoLayout(path, images)
@@ -164,9 +195,18 @@ def detect_layout(path: Path) -> Layout | None:
             layout.times_rows, exposure = _read_times(path / "times.txt")
             layout.dropped = ["exposure"] if exposure else []
         return layout
-    for camera in ("", "cam0", "mav0/cam0"):
-        folder = path / camera if camera else path
-        if (folder / "data").is_dir() and (folder / "data.csv").is_file():
-            header, stamps = _read_euroc_csv(folder / "data.csv")
-            return EurocLayout(path, camera, header, stamps)
+    candidates = [(base, "data", "data.csv") for base in ("", "cam0", "mav0/cam0")]
+    candidates += [("", "images", "images.txt"), ("", "rgb", "rgb.txt")]
+    for base, folder, listing in candidates:
+        if (path / base / folder).is_dir() and (path / base / listing).is_file():
+            if listing == "data.csv":
+                layout = ListedLayout(
+                    path, base, folder, listing, "euroc", ",", 1e-9, ("sensor.yaml",)
+                )
+            else:
+                layout = ListedLayout(
+                    path, base, folder, listing, "listed", " ", 1.0, ("calib.txt",)
+                )
+            layout.read_listing()
+            return layout
     return None

@@ -28,10 +28,10 @@ log = logging.getLogger("hdrvo")
 class FrameSource:
     """Iterable of :class:`Frame`; use as a context manager so files are closed.
 
-    Attributes: ``kind`` (``folder``, ``zip``, ``video``, ``y4m``, ``dso``, ``euroc``), ``path``
-    (None for stdin), ``count`` (frames expected, None if unknown; estimated from the duration
-    for video), ``layout`` (the DSO/EuRoC layout or None), ``fps`` (None if unknown),
-    ``skipped`` (frames passed over as unreadable with ``skip_bad``).
+    Attributes: ``kind`` (``folder``, ``zip``, ``video``, ``y4m``, ``dso``, ``euroc``,
+    ``listed``), ``path`` (None for stdin), ``count`` (frames expected, None if unknown;
+    estimated from the duration for video), ``layout`` (the dataset layout or None), ``fps``
+    (None if unknown), ``skipped`` (frames passed over as unreadable with ``skip_bad``).
     """
 
     kind = "source"
