@@ -309,8 +309,13 @@ def plot_stats(stats: GradStats, size: tuple[int, int] = (800, 400)) -> np.ndarr
         for label, key in zip(stats.labels(), columns, strict=True)
     }
     unit = get_metric(stats.metric).unit
-    return line_plot(series, size, title=f"{stats.metric} gradient information per frame",
-                     xlabel="frame", ylabel=unit)
+    return line_plot(
+        series,
+        size,
+        title=f"{stats.metric} gradient information per frame",
+        xlabel="frame",
+        ylabel=unit,
+    )
 
 
 def _fmt(value: float | None, signed: bool = False) -> str:
@@ -340,8 +345,10 @@ def render_tables(stats: GradStats, per_frame: bool = True) -> list[Table]:
             table.add_row(str(row.index), row.name, *cells)
         tables.append(table)
     summary = stats.summary()
-    table = Table(title=f"{stats.metric} summary over {len(stats.rows)} frames",
-                  caption=None if per_frame else caption)
+    table = Table(
+        title=f"{stats.metric} summary over {len(stats.rows)} frames",
+        caption=None if per_frame else caption,
+    )
     table.add_column("")
     for header in headers:
         table.add_column(header, justify="right")
@@ -445,8 +452,9 @@ def gradstats(
                     f"{source} has {first.count} frames but {other} has {second.count}; "
                     "compared sequences must have the same frame count"
                 )
-        stats = _measure_sources(first, second, metric, params, sources, heatmap_dir, overwrite,
-                                 show_progress)
+        stats = _measure_sources(
+            first, second, metric, params, sources, heatmap_dir, overwrite, show_progress
+        )
 
     for path, text in ((csv_path, stats.to_csv), (json_path, stats.to_json)):
         if path is None:

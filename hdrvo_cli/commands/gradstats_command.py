@@ -39,16 +39,31 @@ _METRIC_OPTIONS = {
     help="With OTHER: a PNG per frame of ||grad OTHER|| - ||grad IN||, jet at +-30 levels/px.",
 )
 @click.option("--plot", metavar="FILE.png", help="Plot the metric over the frames (one or both).")
-@click.option("--plot-size", metavar="WxH", default="800x400", show_default=True,
-              callback=size_callback,
-              help="Plot size in pixels, WIDTHxHEIGHT.")
+@click.option(
+    "--plot-size",
+    metavar="WxH",
+    default="800x400",
+    show_default=True,
+    callback=size_callback,
+    help="Plot size in pixels, WIDTHxHEIGHT.",
+)
 @click.option("--summary-only", is_flag=True, help="Print the summary table, not every frame.")
 @click.option("--skip-bad", is_flag=True, help="Skip unreadable frames instead of stopping.")
 @click.option("--overwrite", is_flag=True, help="Replace existing output files.")
-def command(source: str, other: str | None, metric: str, csv_path: str | None,
-            json_path: str | None, heatmaps: str | None, plot: str | None,
-            plot_size: tuple[int, int], summary_only: bool, skip_bad: bool, overwrite: bool,
-            **metric_options: float | None) -> None:
+def command(
+    source: str,
+    other: str | None,
+    metric: str,
+    csv_path: str | None,
+    json_path: str | None,
+    heatmaps: str | None,
+    plot: str | None,
+    plot_size: tuple[int, int],
+    summary_only: bool,
+    skip_bad: bool,
+    overwrite: bool,
+    **metric_options: float | None,
+) -> None:
     """Gradient information of each frame of IN, or IN compared with OTHER frame by frame.
 
     IN and OTHER are image folders, videos, zips, DSO/EuRoC layouts or '-' (y4m on stdin);
