@@ -138,8 +138,15 @@ def test_csv_contents(euroc_dir: Path) -> None:
     frames = _euroc(euroc_dir, 4)
     stats = measure(frames, _darkened(frames), sources=("cam0", "dark"))
     rows = list(csv.DictReader(io.StringIO(stats.to_csv())))
-    assert list(rows[0]) == ["index", "name", "other_name", "paper_in", "paper_other", "ratio",
-                             "diff"]
+    assert list(rows[0]) == [
+        "index",
+        "name",
+        "other_name",
+        "paper_in",
+        "paper_other",
+        "ratio",
+        "diff",
+    ]
     assert len(rows) == 4
     for row, stat in zip(rows, stats.rows, strict=True):
         assert int(row["index"]) == stat.index and row["name"] == stat.name
@@ -153,8 +160,12 @@ def test_json_contents() -> None:
     flat = np.full((8, 8), 0.5, dtype=np.float32)
     edge = flat.copy()
     edge[:, 4:] = 1.0
-    stats = measure([("a.png", flat), ("b.png", edge)], [("a.png", edge), ("b.png", edge)],
-                    metric="zhang", sources=("in/", "out/"))
+    stats = measure(
+        [("a.png", flat), ("b.png", edge)],
+        [("a.png", edge), ("b.png", edge)],
+        metric="zhang",
+        sources=("in/", "out/"),
+    )
     data = json.loads(stats.to_json())
     assert data["metric"] == "zhang" and data["params"] == {"order": 5.0, "percentile": 0.7}
     assert data["sources"] == ["in/", "out/"]
@@ -246,8 +257,10 @@ def _write_sequence(folder: Path, frames: list[tuple[str, np.ndarray]]) -> Path:
 def pair(euroc_dir: Path, tmp_path: Path) -> tuple[Path, Path]:
     """Eight EuRoC frames in a folder and the same frames darkened to half, 8-bit PNG."""
     frames = _euroc(euroc_dir, 8)
-    return (_write_sequence(tmp_path / "cam0", frames),
-            _write_sequence(tmp_path / "dark", _darkened(frames)))
+    return (
+        _write_sequence(tmp_path / "cam0", frames),
+        _write_sequence(tmp_path / "dark", _darkened(frames)),
+    )
 
 
 def _run(*args: str):
@@ -261,8 +274,20 @@ def _run(*args: str):
 def test_cli_compare_writes_all_outputs(pair: tuple[Path, Path], tmp_path: Path) -> None:
     cam0, dark = pair
     out = tmp_path / "out"
-    result = _run(cam0, dark, "--csv", out / "g.csv", "--json", out / "g.json", "--plot",
-                  out / "g.png", "--plot-size", "640x360", "--heatmaps", out / "heat")
+    result = _run(
+        cam0,
+        dark,
+        "--csv",
+        out / "g.csv",
+        "--json",
+        out / "g.json",
+        "--plot",
+        out / "g.png",
+        "--plot-size",
+        "640x360",
+        "--heatmaps",
+        out / "heat",
+    )
     assert result.exit_code == 0, result.output
     assert "ratio" in result.stdout and "median" in result.stdout
     rows = list(csv.DictReader((out / "g.csv").open()))
@@ -383,8 +408,23 @@ def test_cli_y4m_on_stdin(pair: tuple[Path, Path]) -> None:
     runner = CliRunner()
     piped = runner.invoke(main, ["enhance", str(pair[0]), "-", "--model", "none"])
     assert piped.exit_code == 0, piped.stderr
-    result = runner.invoke(main, ["gradstats", "-", str(pair[0]), "--json", "-"],
-                           input=piped.stdout_bytes)
+    result = runner.invoke(
+        main, ["gradstats", "-", str(pair[0]), "--json", "-"], input=piped.stdout_bytes
+    )
     assert result.exit_code == 0, result.output
     frames = json.loads(result.stdout)["frames"]
     assert len(frames) == 8 and all(f["ratio"] == pytest.approx(1.0) for f in frames)
+
+
+def test_cli_16_bit_input_is_on_the_same_scale(pair: tuple[Path, Path], tmp_path: Path) -> None:
+    """A 16-bit copy (v * 257) of 8-bit frames measures the same on the 0-255 scale."""
+    cam0, _ = pair
+    deep = tmp_path / "deep"
+    deep.mkdir()
+    for path in sorted(cam0.iterdir()):
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED).astype(np.uint16) * 257
+        cv2.imwrite(str(deep / path.name), image)
+    result = _run(deep, cam0, "--json", "-")
+    assert result.exit_code == 0, result.output
+    frames = json.loads(result.stdout)["frames"]
+    assert all(f["ratio"] == pytest.approx(1.0, rel=1e-5) for f in frames)
