@@ -45,8 +45,7 @@ def test_ghe_matches_opencv(euroc_dir: Path) -> None:
     for frame8 in _euroc_frames(euroc_dir):
         out = ghe(_as_float(frame8))
         assert out.dtype == np.float32 and out.shape == frame8.shape
-        np.testing.assert_array_equal(np.rint(out * 255).astype(np.uint8),
-                                      cv2.equalizeHist(frame8))
+        np.testing.assert_array_equal(np.rint(out * 255).astype(np.uint8), cv2.equalizeHist(frame8))
 
 
 @pytest.mark.parametrize(("clip", "tiles"), [(3.0, 8), (10.0, (4, 6))])
@@ -57,8 +56,7 @@ def test_clahe_matches_opencv(euroc_dir: Path, clip: float, tiles) -> None:
     for frame8 in _euroc_frames(euroc_dir):
         out = clahe(_as_float(frame8))
         assert out.dtype == np.float32 and 0.0 <= out.min() and out.max() <= 1.0
-        np.testing.assert_array_equal(np.rint(out * 255).astype(np.uint8),
-                                      reference.apply(frame8))
+        np.testing.assert_array_equal(np.rint(out * 255).astype(np.uint8), reference.apply(frame8))
 
 
 def test_clahe_defaults_are_vins_mono() -> None:
