@@ -169,6 +169,26 @@ def _schedule(name: str) -> Callable[..., float | np.ndarray]:
     return DEGRADATIONS[name]
 
 
+def parse_degradation(text: str) -> tuple[str, dict[str, float]]:
+    """``"name"`` or ``"name:key=value:key=value"`` (numbers) to ``(name, params)``.
+
+    E.g. ``"overexposed:gain=24"``, ``"light-off:switch_frame=40:fraction=0.9"``.
+    """
+    name, *pairs = text.strip().split(":")
+    _schedule(name)
+    params: dict[str, float] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = None
+        if not sep or not key or number is None:
+            raise HdrvoError(f"bad degradation parameter '{pair}' in '{text}'; use key=number")
+        params[key] = int(number) if key == "switch_frame" else number
+    return name, params
+
+
 def degrade_image(
     image: np.ndarray,
     name: str,

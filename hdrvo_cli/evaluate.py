@@ -33,7 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .degrade import DEGRADATIONS, degrade_frames
+from .degrade import degrade_frames, parse_degradation
 from .enhance import enhance_sequence, enhancer_options
 from .enhancers.registry import Enhancer, create_enhancer
 from .errors import HdrvoError
@@ -58,6 +58,8 @@ _GENERIC = {"images", "data", "cam0", "mav0", "rgb", "frames", "image_0"}
 METRICS = {
     "tracked_share": ("front-end: frame pairs with >= 30 inliers (%)", True),
     "inliers": ("front-end: mean essential-matrix inliers", True),
+    "keypoints": ("front-end: mean ORB keypoints per frame", True),
+    "track_length": ("front-end: mean KLT track length (frames)", True),
     "ate_percent": ("VO: ATE RMSE (% of path length)", False),
     "tracked_percent": ("VO: frames tracked (%)", True),
 }
@@ -92,8 +94,8 @@ class Cell:
         """The number shown in table ``metric`` (None: VO failed or not run)."""
         if metric == "tracked_share":
             return 100.0 * self.frontend["tracked_share"]
-        if metric == "inliers":
-            return self.frontend["inliers"]
+        if metric in self.frontend:
+            return self.frontend[metric]
         return getattr(self, metric)
 
     def record(self) -> dict[str, Any]:
@@ -149,9 +151,8 @@ def sequence_specs(
     looked for next to each sequence (TUM ``groundtruth.txt`` or EuRoC csv)."""
     if ground_truth and len(ground_truth) != len(paths):
         raise HdrvoError(f"got {len(ground_truth)} --gt files for {len(paths)} sequences")
-    for name in degradations:
-        if name not in DEGRADATIONS:
-            raise HdrvoError(f"unknown degradation '{name}'; choose from {', '.join(DEGRADATIONS)}")
+    for text in degradations:
+        parse_degradation(text)
     specs: list[SequenceSpec] = []
     used: set[str] = set()
     for i, raw in enumerate(paths):
@@ -168,9 +169,14 @@ def sequence_specs(
         used.add(name)
         variants = ([None] if recorded else []) + list(degradations)
         for deg in variants:
-            label = name if deg is None else f"{name}+{deg}"
+            label = name if deg is None else f"{name}+{_slug(deg)}"
             specs.append(SequenceSpec(label, path, deg, gt))
     return specs
+
+
+def _slug(degradation: str) -> str:
+    """``overexposed:gain=24`` -> ``overexposed-gain24`` (a folder-friendly row label)."""
+    return degradation.replace(":", "-").replace("=", "")
 
 
 def _rpg_times(origin: Path) -> dict[str, float]:
@@ -233,7 +239,8 @@ def _degraded_input(spec: SequenceSpec, out: Path, seed: int) -> Path:
         with open_sink(dst, like=source, overwrite=True) as sink:
             with progress_bar() as bar:
                 task = bar.add_task(f"degrade {spec.name}", total=source.count)
-                for frame in degrade_frames(source, spec.degradation, seed=seed):
+                name, params = parse_degradation(spec.degradation)
+                for frame in degrade_frames(source, name, seed=seed, **params):
                     sink.write(frame)
                     bar.advance(task)
     cache.done()
@@ -255,13 +262,15 @@ def _enhanced(
         return dst
     cache.marker.unlink(missing_ok=True)
     dst.parent.mkdir(parents=True, exist_ok=True)
+    log.info("enhancing %s with %s", spec.name, method)
     enhance_sequence(source, dst, enhancer, overwrite=True)
     cache.done()
     return dst
 
 
-def _frontend(folder: Path, spec: SequenceSpec) -> tuple[dict[str, float], list[int]]:
-    with open_source(folder) as source:
+def _frontend(folder: Path, spec: SequenceSpec, label: str) -> tuple[dict[str, float], list[int]]:
+    with open_source(folder) as source, progress_bar(transient=True) as bar:
+        task = bar.add_task(f"front-end {label}", total=source.count)
         frames = iter(source)
         first = next(frames, None)
         if first is None:
@@ -272,6 +281,7 @@ def _frontend(folder: Path, spec: SequenceSpec) -> tuple[dict[str, float], list[
         def images() -> Iterator[np.ndarray]:
             yield first.image
             for frame in frames:
+                bar.advance(task)
                 yield frame.image
 
         metrics = frontend_metrics(images(), intrinsics)
@@ -441,9 +451,10 @@ def evaluate(
     """Enhance, measure and (with ``vo_cmd``) run VO on every sequence x method.
 
     ``sequences``: anything :func:`hdrvo_cli.frames.open_source` reads (folders, DSO/EuRoC
-    layouts, videos); ``degradations``: names from :data:`hdrvo_cli.degrade.DEGRADATIONS`
-    added as extra rows (``recorded=False`` drops the as-recorded rows); ``vo_cmd``: a
-    template (see :mod:`hdrvo_cli.vo.runner`); ``fps``: frame rate assumed for sources
+    layouts, videos); ``degradations``: names from :data:`hdrvo_cli.degrade.DEGRADATIONS`,
+    optionally with parameters (``overexposed:gain=24``), added as extra rows
+    (``recorded=False`` drops the as-recorded rows); ``vo_cmd``: a template (see
+    :mod:`hdrvo_cli.vo.runner`); ``fps``: frame rate assumed for sources
     without timestamps; ``max_diff``: timestamp association tolerance in seconds. Methods
     whose enhancer cannot be created (e.g. a network without weights) raise
     :class:`HdrvoError` before any work starts, as does an existing ``results.json`` without
@@ -470,7 +481,7 @@ def evaluate(
         for method in methods:
             options = enhancer_options(method, device=device)
             folder = _enhanced(source, spec, method, enhancers[method], out, options)
-            summary, inliers = _frontend(folder, spec)
+            summary, inliers = _frontend(folder, spec, f"{spec.name} / {method}")
             cell = cells[spec.name, method] = Cell(spec.name, method, summary, inliers)
             if vo_cmd is None:
                 continue

@@ -16,6 +16,7 @@ from hdrvo_cli.degrade import (
     encode,
     light_off_map,
     linearize,
+    parse_degradation,
     ramp_exposure,
 )
 from hdrvo_cli.errors import HdrvoError
@@ -124,3 +125,14 @@ def test_rgb_frames_keep_their_shape():
     rgb = np.full((6, 5, 3), 0.5, np.float32)
     out = degrade_image(rgb, "light-off", index=2, count=2, switch_frame=1, noise=False)
     assert out.shape == rgb.shape and out.dtype == np.float32
+
+
+def test_degradation_specs_with_parameters():
+    assert parse_degradation("dark") == ("dark", {})
+    assert parse_degradation("overexposed:gain=24") == ("overexposed", {"gain": 24.0})
+    name, params = parse_degradation("light-off:switch_frame=40:fraction=0.9")
+    assert name == "light-off" and params == {"switch_frame": 40, "fraction": 0.9}
+    with pytest.raises(HdrvoError, match="key=number"):
+        parse_degradation("dark:factor")
+    with pytest.raises(HdrvoError, match="unknown degradation"):
+        parse_degradation("fog:density=2")

@@ -58,7 +58,8 @@ def _print_tables(report: EvaluationReport, console: Console) -> None:
     "--degrade",
     default="",
     metavar="LIST",
-    help=f"Also evaluate each SEQ with these degradations ({', '.join(DEGRADATIONS)}).",
+    help=f"Also evaluate each SEQ with these degradations ({', '.join(DEGRADATIONS)}), "
+    "parameters as NAME:KEY=VALUE, e.g. overexposed:gain=24.",
 )
 @click.option(
     "--recorded/--no-recorded",
