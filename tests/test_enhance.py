@@ -246,3 +246,17 @@ def test_y4m_both_ways_and_clean_stdout(euroc_dir, tmp_path):
     assert back.returncode == 0, back.stderr.decode()
     for a, b in zip(originals, read_folder(tmp_path / "back"), strict=True):
         assert np.array_equal(a, b)
+
+
+def test_memory_stays_constant_over_the_sequence(euroc_dir, tmp_path):
+    import tracemalloc
+
+    src = euroc_dir / "cam0" / "data"  # 95 frames; holding them all as float32 needs 137 MB
+    tracemalloc.start()
+    try:
+        enhance_sequence(src, tmp_path / "out", "clahe", progress=False)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    frame_bytes = 752 * 480 * 4
+    assert peak < 12 * frame_bytes, f"peak {peak / 1e6:.1f} MB"
