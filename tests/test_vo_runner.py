@@ -44,6 +44,18 @@ def test_vo_input_folder_serves_dso_and_orbslam(vo_input):
     camera = read_intrinsics(root / "camera.txt")
     assert camera.size == (64, 48) and camera.fx == pytest.approx(1.2 * 64)
     assert "Camera.fps: 20.000" in (root / "settings.yaml").read_text()
+    assert sorted(p.name for p in (root / "mav0" / "cam0" / "data").iterdir()) == names
+
+
+def test_nanosecond_trajectories_are_read_in_seconds(vo_input, tmp_path):
+    script = tmp_path / "orbslam3_like.py"
+    script.write_text(
+        "open('KeyFrameTrajectory.txt', 'w').write("
+        "'10000000000 0 0 0 0 0 0 1\\n10050000000 1 0 0 0 0 0 1\\n')\n"
+    )
+    run = run_vo(f"{sys.executable} {script}", vo_input, tmp_path / "o", method="m")
+    assert run.status == "ok" and "nanosecond" in run.message
+    assert list(run.trajectory.times) == pytest.approx([10.0, 10.05])
 
 
 def test_trials_run_in_parallel_and_keep_their_order(vo_input, ground_truth, tmp_path):

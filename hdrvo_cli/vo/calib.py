@@ -64,10 +64,14 @@ class Intrinsics:
         return f"{line1}\n{w} {h}\nnone\n{w} {h}\n"
 
     def orbslam_yaml(self, fps: float) -> str:
-        """ORB-SLAM2 monocular settings (camera block plus the stock ORB extractor values)."""
+        """ORB-SLAM2/3 monocular settings in the classic (pre-1.0) layout that both read:
+        camera block plus the stock ORB extractor and viewer values."""
         k = list(self.dist[:5]) + [0.0] * (5 - len(self.dist[:5]))
+        w, h = self.size or (0, 0)
         return (
             "%YAML:1.0\n"
+            'Camera.type: "PinHole"\n'
+            f"Camera.width: {w}\nCamera.height: {h}\n"
             f"Camera.fx: {self.fx}\nCamera.fy: {self.fy}\n"
             f"Camera.cx: {self.cx}\nCamera.cy: {self.cy}\n"
             f"Camera.k1: {k[0]}\nCamera.k2: {k[1]}\nCamera.p1: {k[2]}\nCamera.p2: {k[3]}\n"

@@ -40,7 +40,8 @@ PLACEHOLDERS = {
     "settings": "ORB-SLAM2/3 monocular settings.yaml (camera block + stock ORB settings)",
     "times": "DSO times.txt (id, seconds) next to the images folder",
     "times_ns": "EuRoC-style list of nanosecond stamps (ORB-SLAM mono_euroc)",
-    "seq": "the input folder (images/, rgb.txt for ORB-SLAM mono_tum, times.txt, ...)",
+    "seq": "the input folder: images/, rgb.txt (ORB-SLAM mono_tum), mav0/cam0/data -> images "
+    "(ORB-SLAM3 mono_euroc), times.txt, ...",
     "out": "this run's output folder (also the working directory)",
     "traj": "where the VO should write its TUM trajectory (out/trajectory.txt)",
     "method": "the enhancement method's name",
@@ -93,7 +94,8 @@ def write_vo_input(
     Images (H, W) or (H, W, 3) float32 [0, 1] are written as 8-bit gray PNG named
     ``<19-digit ns stamp>.png`` (name order = time order, as DSO and mono_euroc need), with
     ``times.txt`` (DSO), ``times_ns.txt`` (mono_euroc), ``rgb.txt`` (TUM, mono_tum),
-    ``camera.txt`` (DSO) and ``settings.yaml`` (ORB-SLAM). An earlier ``images/`` is cleared.
+    ``camera.txt`` (DSO), ``settings.yaml`` (ORB-SLAM) and a link ``mav0/cam0/data`` ->
+    ``images`` (ORB-SLAM3's mono_euroc appends that path). An earlier ``images/`` is cleared.
     """
     root = Path(dst)
     images = root / "images"
@@ -123,6 +125,10 @@ def write_vo_input(
     atomic_write(root / "camera.txt", intrinsics.dso_camera_txt().encode())
     step = float(np.median(np.diff(times))) if len(times) > 1 else 0.05
     atomic_write(root / "settings.yaml", intrinsics.orbslam_yaml(1.0 / step).encode())
+    link = root / "mav0" / "cam0" / "data"
+    link.parent.mkdir(parents=True, exist_ok=True)
+    if not link.is_symlink():
+        link.symlink_to(Path("..") / ".." / "images", target_is_directory=True)
     return VoInput(root, np.asarray(times))
 
 
@@ -167,7 +173,7 @@ def _command(template: str, values: dict[str, Path | str]) -> list[str]:
     return [_FIELD.sub(lambda m: str(values[m.group(1)]), token) for token in tokens]
 
 
-def _read_result(run: VoRun, traj: Path) -> None:
+def _read_result(run: VoRun, traj: Path, frame_times: np.ndarray) -> None:
     candidates = [traj] + [run.out / name for name in TRAJECTORY_NAMES]
     found = next((p for p in candidates if p.is_file()), None)
     if found is None:
@@ -184,7 +190,18 @@ def _read_result(run: VoRun, traj: Path) -> None:
     if len(trajectory) == 0:
         run.status, run.message = "no trajectory", f"{found.name} is empty"
         return
-    run.trajectory, run.message = trajectory, found.name
+    run.message = found.name
+    if _in_nanoseconds(trajectory.times, frame_times):
+        trajectory.times = trajectory.times * 1e-9
+        run.message += " (nanosecond stamps)"
+    run.trajectory = trajectory
+
+
+def _in_nanoseconds(times: np.ndarray, frame_times: np.ndarray) -> bool:
+    """True when ``times`` are the frame times in nanoseconds (ORB-SLAM3's EuRoC output)."""
+    reference = float(np.median(np.abs(frame_times))) if len(frame_times) else 0.0
+    value = float(np.median(np.abs(times)))
+    return reference > 0 and 1e8 < value / reference < 1e10
 
 
 def run_vo(
@@ -229,7 +246,7 @@ def run_vo(
     if run.status == "ok" and run.returncode != 0:
         run.status, run.message = "failed", f"exit status {run.returncode}"
     if run.status == "ok":
-        _read_result(run, traj)
+        _read_result(run, traj, vo_input.times)
     record = {**run.record(), "command": args}
     atomic_write(out / "run.json", (json.dumps(record, indent=2) + "\n").encode())
     return run
