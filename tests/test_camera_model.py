@@ -28,7 +28,8 @@ def test_saturation_at_full_well():
     assert np.all(cam.capture(bright, rng) == 1.0)
     # doubling the light beyond the well changes nothing; below it, the signal is linear
     dim = np.full((4, 4), 1e-4, np.float32)
-    assert cam.sensor_signal(2 * dim, None)[0, 0] == pytest.approx(2 * cam.sensor_signal(dim, None)[0, 0])
+    single = cam.sensor_signal(dim, None)[0, 0]
+    assert cam.sensor_signal(2 * dim, None)[0, 0] == pytest.approx(2 * single)
 
 
 def test_shot_and_read_noise_statistics():
