@@ -72,8 +72,9 @@ class EnhanceReport:
     ``seconds`` and ``fps``: wall time and written frames per second; ``gradient_in`` /
     ``gradient_out``: mean gradient information g (the paper's metric, see
     :mod:`hdrvo_cli.gradients`) of the written frames before and after enhancement;
-    ``gradient_gain``: gradient_out / gradient_in - 1 (all three None without frames, with
-    ``stats=False``, or, for the gain, when gradient_in is 0).
+    ``gradient_gain``: the mean over frames of g(output) / g(input), frames with g(input) = 0
+    left out (the per-frame ratio ``hdrvo gradstats IN OUT`` reports). All three are None
+    without frames or with ``stats=False``; the gain also when no frame has g(input) > 0.
     """
 
     source: str
@@ -100,8 +101,8 @@ class EnhanceReport:
             text += f", skipped {self.frames_skipped} unreadable"
         if self.gradient_gain is not None:
             text += (
-                f"; gradient information {self.gradient_in:.4g} -> {self.gradient_out:.4g} "
-                f"({self.gradient_gain:+.1%})"
+                f"; mean gradient information {self.gradient_in:.4g} -> "
+                f"{self.gradient_out:.4g}, mean per-frame gain x{self.gradient_gain:.2f}"
             )
         return text
 
@@ -184,6 +185,7 @@ def enhance_sequence(
     seconds = time.perf_counter() - started
     mean_in = float(np.mean(g_in)) if g_in else None
     mean_out = float(np.mean(g_out)) if g_out else None
+    ratios = [o / i for i, o in zip(g_in, g_out, strict=True) if i > 0]
     return EnhanceReport(
         source=str(src),
         destination=str(dst),
@@ -195,7 +197,7 @@ def enhance_sequence(
         fps=sink.written / seconds if seconds > 0 else 0.0,
         gradient_in=mean_in,
         gradient_out=mean_out,
-        gradient_gain=mean_out / mean_in - 1.0 if mean_in else None,
+        gradient_gain=float(np.mean(ratios)) if ratios else None,
     )
 
 

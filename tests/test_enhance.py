@@ -15,7 +15,8 @@ from io_support import copy_frames, make_dso, read_folder
 from hdrvo_cli.enhance import enhance_frames, enhance_sequence, enhancer_options
 from hdrvo_cli.enhancers.registry import Enhancer
 from hdrvo_cli.frames import Frame, open_source
-from hdrvo_cli.imageconv import to_uint
+from hdrvo_cli.gradients import gradient_information
+from hdrvo_cli.imageconv import to_float, to_uint
 
 HDRVO = [sys.executable, "-c", "from hdrvo_cli.cli import main; main()"]
 FFMPEG = imageio_ffmpeg.get_ffmpeg_exe()
@@ -84,7 +85,14 @@ def test_clahe_folder_to_folder_matches_opencv(euroc_dir, tmp_path):
         assert np.array_equal(out, clahe.apply(cv2.imread(str(src), cv2.IMREAD_GRAYSCALE)))
     assert (report.frames_written, report.frames_kept, report.frames_skipped) == (3, 0, 0)
     assert report.fps > 0 and report.gradient_out > report.gradient_in > 0
-    assert report.gradient_gain == pytest.approx(report.gradient_out / report.gradient_in - 1)
+    ratios = [
+        gradient_information(to_float(out)) / gradient_information(to_float(cv2.imread(str(p), 0)))
+        for p, out in zip(inputs, read_folder(tmp_path / "out"), strict=True)
+    ]
+    assert report.gradient_gain == pytest.approx(np.mean(ratios), rel=1e-6)
+    assert report.gradient_in == pytest.approx(
+        np.mean([gradient_information(to_float(cv2.imread(str(p), 0))) for p in inputs])
+    )
 
 
 def test_clahe_options_are_passed(euroc_dir, tmp_path):
