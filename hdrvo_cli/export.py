@@ -126,11 +126,12 @@ def _trace(net: EnhancementNet) -> tuple[nn.Module, tuple[torch.Tensor, ...]]:
 
 def _export_torchscript(net: EnhancementNet, tmp: Path, card: dict) -> None:
     wrapper, example = _trace(net)
-    with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore", torch.jit.TracerWarning)
-        traced = torch.jit.trace(wrapper, example, check_trace=False)
     extra = {"model_card.json": json.dumps(card), "io.json": json.dumps(io_description(net))}
-    torch.jit.save(traced, str(tmp), _extra_files=extra)
+    with torch.no_grad(), warnings.catch_warnings():
+        # tracer warnings and TorchScript's deprecation notice (C++ still loads it with libtorch)
+        warnings.simplefilter("ignore")
+        traced = torch.jit.trace(wrapper, example, check_trace=False)
+        torch.jit.save(traced, str(tmp), _extra_files=extra)
 
 
 def _export_onnx(net: EnhancementNet, tmp: Path, card: dict) -> None:
@@ -161,7 +162,9 @@ def _export_onnx(net: EnhancementNet, tmp: Path, card: dict) -> None:
 def _runner(path: Path, fmt: str):
     """A callable running the exported file on numpy inputs, or None with a reason."""
     if fmt == "torchscript":
-        module = torch.jit.load(str(path))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            module = torch.jit.load(str(path))
 
         def run(*inputs: np.ndarray) -> list[np.ndarray]:
             with torch.no_grad():
