@@ -153,3 +153,11 @@ def test_bad_y4m_on_stdin(tmp_path):
     stream = b"YUV4MPEG2 W4 H2 F10:1 Cmono\nFRAME\n" + bytes(8) + b"FRAME\n" + bytes(5)
     _assert_error(_enhance("-", tmp_path / "o3", "-m", "none", input=stream), "truncated")
     assert len(list((tmp_path / "o3").iterdir())) == 1
+
+
+def test_bad_timestamps_name_the_file(euroc_dir, tmp_path):
+    from io_support import make_dso
+
+    seq = make_dso(euroc_dir, tmp_path / "seq", 2)
+    (seq / "times.txt").write_text("00000 zero 8.0\n00001 0.05 8.0\n")
+    _assert_error(_enhance(seq, tmp_path / "out"), "times.txt", "'zero' is not a number")

@@ -342,3 +342,13 @@ def test_stale_frames_in_output_are_reported(tmp_path, caplog):
         with open_sink(out, overwrite=True) as sink:
             sink.write(Frame(np.zeros((4, 4), np.float32), "new.png", 0))
     assert "1 image files this run did not write" in caplog.text
+
+
+def test_dso_times_with_the_wrong_line_count_are_not_mirrored(euroc_dir, tmp_path, caplog):
+    seq = _dso(euroc_dir, tmp_path / "seq", 3)
+    (seq / "times.txt").write_text("00000 0.0\n00001 0.05\n")
+    with caplog.at_level(logging.WARNING, logger="hdrvo"):
+        _copy_through(seq, tmp_path / "out")
+    assert "has 2 lines for 3 images" in caplog.text
+    assert not (tmp_path / "out" / "times.txt").exists()
+    assert len(list((tmp_path / "out" / "images").iterdir())) == 3

@@ -19,9 +19,18 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..errors import HdrvoError
 from .atomic import atomic_write
 
 log = logging.getLogger("hdrvo")
+
+
+def _seconds(text: str, source: Path) -> float:
+    """A timestamp field as a float; HdrvoError naming ``source`` if it is not a number."""
+    try:
+        return float(text)
+    except ValueError:
+        raise HdrvoError(f"{source}: timestamp '{text}' is not a number") from None
 
 
 @dataclass
@@ -40,7 +49,7 @@ class DsoLayout:
     images: Path
     times_rows: list[tuple[str, str]] | None = None
     kind: str = "dso"
-    dropped: list[str] = field(default_factory=list)
+    has_exposure: bool = False
 
     def timestamps(self, names: list[str]) -> list[float | None]:
         """Seconds per image; times.txt lines pair with images by position, as in DSO."""
@@ -57,7 +66,7 @@ class DsoLayout:
             )
             self.times_rows = None
             return [None] * len(names)
-        return [float(t) for _, t in rows]
+        return [_seconds(t, self.root / "times.txt") for _, t in rows]
 
     def output_images(self, dst: Path) -> Path:
         """Where the mirrored output keeps its frames."""
@@ -74,7 +83,7 @@ class DsoLayout:
 
     def describe(self) -> None:
         """Log what the mirrored output leaves out and why."""
-        if self.times_rows and self.dropped:
+        if self.times_rows and self.has_exposure:
             log.info("times.txt: the exposure column is dropped (enhanced frames do not have it)")
         skipped = [n for n in ("pcalib.txt", "vignette.png") if (self.root / n).exists()]
         if skipped:
@@ -117,7 +126,9 @@ class ListedLayout:
 
     def read_listing(self) -> None:
         """Parse the listing: ``#`` lines are the header, other lines map names to stamps."""
-        for line in (self.root / self.base / self.listing).read_text().splitlines(True):
+        for line in (
+            (self.root / self.base / self.listing).read_text(errors="replace").splitlines(True)
+        ):
             if line.startswith("#"):
                 self.header.append(line)
                 continue
@@ -129,12 +140,14 @@ class ListedLayout:
     def timestamps(self, names: list[str]) -> list[float | None]:
         """Seconds per image from the listing, matched by file name."""
         self.names = names
+        listing = self.root / self.base / self.listing
         missing = sum(name not in self.stamps for name in names)
         if missing:
-            listing = self.root / self.base / self.listing
             log.warning("%d images have no row in %s", missing, listing)
-        scale = self.stamp_scale
-        return [float(self.stamps[n]) * scale if n in self.stamps else None for n in names]
+        return [
+            _seconds(self.stamps[n], listing) * self.stamp_scale if n in self.stamps else None
+            for n in names
+        ]
 
     def output_images(self, dst: Path) -> Path:
         return dst / self.base / self.folder
@@ -165,7 +178,7 @@ Layout = DsoLayout | ListedLayout
 
 def _read_times(path: Path) -> tuple[list[tuple[str, str]], bool]:
     rows, exposure = [], False
-    for line in path.read_text().splitlines():
+    for line in path.read_text(errors="replace").splitlines():
         tokens = line.split()
         if not tokens or tokens[0].startswith("#"):
             continue
@@ -174,26 +187,13 @@ def _read_times(path: Path) -> tuple[list[tuple[str, str]], bool]:
     return rows, exposure
 
 
-def _read_euroc_csv(path: Path) -> tuple[list[str], dict[str, str]]:
-    header, stamps = [], {}
-    for line in path.read_text().splitlines(keepends=True):
-        if line.startswith("#"):
-            header.append(line)
-            continue
-        stamp, _, name = line.strip().partition(",")
-        if name:
-            stamps[name.strip()] = stamp.strip()
-    return header, stamps
-
-
 def detect_layout(path: Path) -> Layout | None:
     """The DSO, EuRoC or RPG/TUM layout rooted at folder ``path``, or None for anything else."""
     images = next((path / n for n in ("images", "images.zip") if (path / n).exists()), None)
     if images is not None and ((path / "times.txt").is_file() or (path / "camera.txt").is_file()):
         layout = DsoLayout(path, images)
         if (path / "times.txt").is_file():
-            layout.times_rows, exposure = _read_times(path / "times.txt")
-            layout.dropped = ["exposure"] if exposure else []
+            layout.times_rows, layout.has_exposure = _read_times(path / "times.txt")
         return layout
     candidates = [(base, "data", "data.csv") for base in ("", "cam0", "mav0/cam0")]
     candidates += [("", "images", "images.txt"), ("", "rgb", "rgb.txt")]
