@@ -26,6 +26,7 @@ import io
 import json
 import logging
 import math
+import shutil
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -334,12 +335,21 @@ def _score(cell: Cell, spec: SequenceSpec, vo_input: VoInput, max_diff: float) -
 
 
 def _check_outputs(out: Path, overwrite: bool) -> None:
+    """Refuse earlier results without ``overwrite``; with it, remove them (not the caches)."""
     results = out / "results.json"
-    if results.exists() and not overwrite:
+    if not results.exists():
+        return
+    if not overwrite:
         raise HdrvoError(
             f"{results} exists; pass --overwrite to replace the results "
             "(enhanced frames cached in OUT/enhanced are reused either way)"
         )
+    stale = [results, out / "frontend.csv", out / "vo.csv", *out.glob("table_*.csv")]
+    stale += list((out / "plots").glob("*.png"))
+    for path in stale:
+        path.unlink(missing_ok=True)
+    if (out / "vo").is_dir():
+        shutil.rmtree(out / "vo")
 
 
 def _enhancers(methods: Sequence[str], device: str) -> dict[str, Enhancer]:

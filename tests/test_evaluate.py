@@ -103,6 +103,9 @@ def test_rerun_reuses_the_enhanced_cache_and_refuses_to_overwrite(tiny_slider, t
     assert {p.name: p.stat().st_mtime_ns for p in enhanced.iterdir()} == stamp
     assert report.sequences == ["slider_tiny", "slider_tiny+dark"]
     assert report.metrics() == ["tracked_share", "inliers"]
+    assert sorted(p.name for p in out.glob("table_*.csv")) == [
+        "table_inliers.csv", "table_tracked_share.csv",
+    ]  # fmt: skip
     dark = report.cells["slider_tiny+dark", "none"].frontend
     recorded = report.cells["slider_tiny", "none"].frontend
     assert dark["keypoints"] < recorded["keypoints"]  # the degradation was applied

@@ -25,7 +25,8 @@ def _names(value: str) -> list[str]:
 
 def _print_tables(report: EvaluationReport, console: Console) -> None:
     for metric in report.metrics():
-        table = Table(title=METRICS[metric][0], title_justify="left")
+        console.print(f"[bold]{METRICS[metric][0]}[/bold]", highlight=False)
+        table = Table()
         table.add_column("sequence")
         for method in report.methods:
             table.add_column(method, justify="right")
