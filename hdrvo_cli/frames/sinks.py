@@ -359,6 +359,8 @@ def open_sink(
     if str(path) == "-":
         if resume:
             raise HdrvoError("--resume needs a folder output")
+        if sys.stdout.isatty():
+            raise HdrvoError("standard output is a terminal; redirect or pipe the y4m stream")
         return Y4mSink(
             fps=_frame_rate(fps, like),
             bit_depth=bit_depth,

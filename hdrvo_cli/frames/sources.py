@@ -217,6 +217,8 @@ def open_source(path: str | Path, *, skip_bad: bool = False) -> FrameSource:
     that do not decode instead of stopping.
     """
     if str(path) == "-":
+        if sys.stdin.isatty():
+            raise HdrvoError("standard input is a terminal; pipe a y4m stream into it")
         return Y4mSource(sys.stdin.buffer, None)
     path = Path(path)
     if not path.exists():
