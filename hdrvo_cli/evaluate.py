@@ -44,7 +44,7 @@ from .imageconv import to_uint
 from .lineplot import COLORS, line_plot
 from .progress import progress_bar
 from .vo.ate import ate, tracked_fraction
-from .vo.calib import sequence_intrinsics
+from .vo.calib import Intrinsics, sequence_intrinsics
 from .vo.frontend import MIN_INLIERS, frontend_metrics
 from .vo.plots import trajectory_plot
 from .vo.runner import VoInput, VoJob, VoRun, check_template, run_jobs, write_vo_input
@@ -269,39 +269,43 @@ def _enhanced(
     return dst
 
 
+def _peek(frames: Iterator[Frame], folder: Path) -> tuple[Frame, Iterator[Frame]]:
+    """The first frame and an iterator over all frames (the first included)."""
+    first = next(frames, None)
+    if first is None:
+        raise HdrvoError(f"no frames in {folder}")
+
+    def chained() -> Iterator[Frame]:
+        yield first
+        yield from frames
+
+    return first, chained()
+
+
+def _intrinsics(spec: SequenceSpec, frame: Frame) -> Intrinsics:
+    h, w = frame.image.shape[:2]
+    return sequence_intrinsics(spec.origin, w, h)
+
+
 def _frontend(folder: Path, spec: SequenceSpec, label: str) -> tuple[dict[str, float], list[int]]:
     with open_source(folder) as source, progress_bar(transient=True) as bar:
         task = bar.add_task(f"front-end {label}", total=source.count)
-        frames = iter(source)
-        first = next(frames, None)
-        if first is None:
-            raise HdrvoError(f"no frames in {folder}")
-        h, w = first.image.shape[:2]
-        intrinsics = sequence_intrinsics(spec.origin, w, h)
+        first, frames = _peek(iter(source), folder)
 
         def images() -> Iterator[np.ndarray]:
-            yield first.image
             for frame in frames:
-                bar.advance(task)
                 yield frame.image
+                bar.advance(task)
 
-        metrics = frontend_metrics(images(), intrinsics)
+        metrics = frontend_metrics(images(), _intrinsics(spec, first))
     return metrics.summary(), metrics.inliers
 
 
 def _vo_input(folder: Path, spec: SequenceSpec, dst: Path, fps: float) -> VoInput:
     with open_source(folder) as source:
-        pairs = ((f.image, t) for f, t in _stamped(iter(source), spec.origin, fps))
-        first = next(pairs, None)
-        if first is None:
-            raise HdrvoError(f"no frames in {folder}")
-        h, w = first[0].shape[:2]
-
-        def chained() -> Iterator[tuple[np.ndarray, float]]:
-            yield first
-            yield from pairs
-
-        return write_vo_input(chained(), dst, sequence_intrinsics(spec.origin, w, h))
+        first, frames = _peek(iter(source), folder)
+        pairs = ((f.image, t) for f, t in _stamped(frames, spec.origin, fps))
+        return write_vo_input(pairs, dst, _intrinsics(spec, first))
 
 
 def _score(cell: Cell, spec: SequenceSpec, vo_input: VoInput, max_diff: float) -> None:
