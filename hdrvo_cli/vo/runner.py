@@ -134,7 +134,8 @@ def write_vo_input(
 
 @dataclasses.dataclass
 class VoRun:
-    """One VO run: ``status`` is ``ok``, ``failed``, ``timeout`` or ``no trajectory``."""
+    """One VO run: ``status`` is ``ok``, ``failed``, ``timeout`` or ``no trajectory`` (and
+    ``no overlap`` once scoring finds no poses at ground-truth times)."""
 
     method: str
     trial: int
