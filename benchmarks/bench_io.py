@@ -1,11 +1,11 @@
 """Frame I/O throughput: ``hdrvo enhance`` folder to folder vs a bare OpenCV loop.
 
 Runs on the 95 EuRoC frames (752x480 8-bit gray PNG) in ../shared/data and prints frames/s
-for ``none`` and ``clahe`` (clip 3.0, 8x8), each the best of ``--repeats`` runs: hdrvo with
-its gradient-information report (the default), hdrvo with ``stats=False``, and a bare
-``cv2.imread`` / ``cv2.imwrite`` loop with the same enhancement. The difference is hdrvo's
-pipeline overhead (float32 conversion, atomic rename, per-frame objects, and the optional
-report). Also times folder to lossless FFV1 video. Prints; asserts nothing.
+for ``none`` and ``clahe`` (clip 3.0, 8x8), each the best of ``--repeats`` runs taken round
+robin: hdrvo with its gradient-information report (the default), hdrvo with ``stats=False``,
+and a bare ``cv2.imread`` / ``cv2.imwrite`` loop with the same enhancement. The difference
+is hdrvo's pipeline overhead (float32 conversion, atomic rename, per-frame objects, and the
+optional report). Also times folder to lossless FFV1 video. Prints; asserts nothing.
 
     python benchmarks/bench_io.py [--repeats 3] [--data ../shared/data/euroc_v1_01_micro]
 """
@@ -51,16 +51,14 @@ def hdrvo(src: Path, model: str, suffix: str = "", **options) -> Callable[[Path]
     return run
 
 
-def best_seconds(run: Callable[[Path], None], repeats: int, scratch: Path) -> float:
-    """Fastest of ``repeats`` timed runs, each into a fresh output removed afterwards."""
-    times = []
-    for _ in range(repeats):
-        out = Path(tempfile.mkdtemp(dir=scratch)) / "out"
-        start = time.perf_counter()
-        run(out)
-        times.append(time.perf_counter() - start)
-        shutil.rmtree(out.parent)
-    return min(times)
+def seconds(run: Callable[[Path], None], scratch: Path) -> float:
+    """One timed run into a fresh output, removed afterwards."""
+    out = Path(tempfile.mkdtemp(dir=scratch)) / "out"
+    start = time.perf_counter()
+    run(out)
+    elapsed = time.perf_counter() - start
+    shutil.rmtree(out.parent)
+    return elapsed
 
 
 def main() -> None:
@@ -85,12 +83,16 @@ def main() -> None:
             (f"bare OpenCV loop {model}", bare_loop(frames, model)),
         ]
     pipelines.append(("hdrvo folder->FFV1 .mkv none", hdrvo(src, "none", ".mkv")))
-    print(f"{'pipeline':<40}{'frames/s':>10}{'ms/frame':>10}")
-    n = len(frames)
+    times: dict[str, list[float]] = {label: [] for label, _ in pipelines}
     with tempfile.TemporaryDirectory() as tmp:
-        for label, run in pipelines:
-            seconds = best_seconds(run, args.repeats, Path(tmp))
-            print(f"{label:<40}{n / seconds:>10.1f}{1000 * seconds / n:>10.2f}")
+        for _ in range(args.repeats):  # round robin, so load changes hit every pipeline alike
+            for label, run in pipelines:
+                times[label].append(seconds(run, Path(tmp)))
+    n = len(frames)
+    print(f"{'pipeline':<40}{'frames/s':>10}{'ms/frame':>10}")
+    for label, runs in times.items():
+        best = min(runs)
+        print(f"{label:<40}{n / best:>10.1f}{1000 * best / n:>10.2f}")
 
 
 if __name__ == "__main__":
