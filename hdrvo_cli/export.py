@@ -119,22 +119,29 @@ def _example(net: EnhancementNet, size: tuple[int, int], seed: int) -> tuple[tor
     return image, initial_state(net, 1, *size)
 
 
+def exportable(net: EnhancementNet) -> nn.Module:
+    """``net`` with the exported signature: ``image -> enhanced`` or
+    ``(image, state) -> (enhanced, state_out)`` with the state stacked into one tensor."""
+    return (_Stateful if net.recurrent else _Stateless)(net).eval()
+
+
 def _trace(net: EnhancementNet) -> tuple[nn.Module, tuple[torch.Tensor, ...]]:
-    wrapper = (_Stateful if net.recurrent else _Stateless)(net).eval()
-    return wrapper, _example(net, TRACE_SIZE, 0)
+    return exportable(net), _example(net, TRACE_SIZE, 0)
 
 
-def _export_torchscript(net: EnhancementNet, tmp: Path, card: dict) -> None:
+def export_torchscript(net: EnhancementNet, path: Path, card: dict) -> None:
+    """Trace ``net`` (eval mode, CPU, fp32) and save it as TorchScript at ``path``."""
     wrapper, example = _trace(net)
     extra = {"model_card.json": json.dumps(card), "io.json": json.dumps(io_description(net))}
     with torch.no_grad(), warnings.catch_warnings():
         # tracer warnings and TorchScript's deprecation notice (C++ still loads it with libtorch)
         warnings.simplefilter("ignore")
         traced = torch.jit.trace(wrapper, example, check_trace=False)
-        torch.jit.save(traced, str(tmp), _extra_files=extra)
+        torch.jit.save(traced, str(path), _extra_files=extra)
 
 
-def _export_onnx(net: EnhancementNet, tmp: Path, card: dict) -> None:
+def export_onnx(net: EnhancementNet, path: Path, card: dict) -> None:
+    """Export ``net`` (eval mode, CPU, fp32) as ONNX (opset 17) at ``path``."""
     try:
         import onnx
     except ImportError:
@@ -156,7 +163,7 @@ def _export_onnx(net: EnhancementNet, tmp: Path, card: dict) -> None:
     proto = onnx.load_from_string(buffer.getvalue())
     onnx.helper.set_model_props(proto, {"model_card": json.dumps(card),
                                         "io": json.dumps(io_description(net))})
-    onnx.save(proto, str(tmp))
+    onnx.save(proto, str(path))
 
 
 def _runner(path: Path, fmt: str):
@@ -186,7 +193,7 @@ def parity_check(net: EnhancementNet, path: Path, fmt: str
     run, note = _runner(path, fmt)
     if run is None:
         return [], note
-    wrapper = (_Stateful if net.recurrent else _Stateless)(net).eval()
+    wrapper = exportable(net)
     results = []
     for seed, size in enumerate((TRACE_SIZE, CHECK_SIZE), start=1):
         inputs = _example(net, size, seed)
@@ -228,7 +235,7 @@ def export_model(model: str | Path, out: str | Path, fmt: str | None = None, *,
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        (_export_onnx if fmt == "onnx" else _export_torchscript)(net, tmp, card)
+        (export_onnx if fmt == "onnx" else export_torchscript)(net, tmp, card)
         report = ExportReport(out, fmt, net.name, net.recurrent)
         if check:
             report.parity, report.parity_note = parity_check(net, tmp, fmt)

@@ -86,12 +86,20 @@ class NetworkEnhancer(Enhancer):
 
 
 def network_enhancer(model: str | Path | EnhancementNet, device: str = "cpu",
-                     precision: str = "fp32", **_) -> NetworkEnhancer:
+                     precision: str = "fp32", threads: int | None = None, **_
+                     ) -> NetworkEnhancer:
     """The registry factory: a network name, weights path or in-memory network as an Enhancer.
 
     Names and paths load through :func:`hdrvo_cli.nets.weights.load_network` (a name without
-    trained weights raises :class:`HdrvoError`). Options meant for other enhancers are ignored.
+    trained weights raises :class:`HdrvoError`). ``threads`` sets torch's intra-op threads
+    for the whole process (None: torch's default, one per core); when the VO process shares
+    the cores, 1 thread avoids OpenMP stalls (measured in benchmarks/bench_nets.py). Options
+    meant for other enhancers are ignored.
     """
+    if threads is not None:
+        if threads < 1:
+            raise HdrvoError(f"threads must be >= 1, got {threads}")
+        torch.set_num_threads(threads)
     if isinstance(model, EnhancementNet):
         return NetworkEnhancer(model, device=device, precision=precision)
     net, card = load_network(model)
