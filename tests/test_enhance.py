@@ -268,3 +268,28 @@ def test_memory_stays_constant_over_the_sequence(euroc_dir, tmp_path):
         tracemalloc.stop()
     frame_bytes = 752 * 480 * 4
     assert peak < 12 * frame_bytes, f"peak {peak / 1e6:.1f} MB"
+
+
+def test_weights_path_runs_a_recurrent_network_and_resumes_exactly(slider_dir, tmp_path):
+    import torch
+
+    from hdrvo_cli.nets import build_network
+    from hdrvo_cli.nets.weights import save_weights
+
+    torch.manual_seed(0)
+    weights = tmp_path / "lstm.pt"
+    save_weights(weights, build_network("small-lstm"))
+    frames = tmp_path / "in"
+    frames.mkdir()
+    for p in sorted((slider_dir / "images").glob("*.png"))[:4]:
+        (frames / p.name).write_bytes(p.read_bytes())
+    options = dict(device="cpu", precision="fp32", progress=False)
+    report = enhance_sequence(frames, tmp_path / "full", str(weights), **options)
+    assert report.frames_written == 4
+    enhance_sequence(frames, tmp_path / "cut", str(weights), **options)
+    for p in sorted((tmp_path / "cut").iterdir())[2:]:
+        p.unlink()
+    resumed = enhance_sequence(frames, tmp_path / "cut", str(weights), resume=True, **options)
+    assert (resumed.frames_kept, resumed.frames_written) == (2, 2)
+    for a, b in zip(read_folder(tmp_path / "full"), read_folder(tmp_path / "cut"), strict=True):
+        assert a.shape == (180, 240) and np.array_equal(a, b)
