@@ -171,6 +171,9 @@ class ListedLayout:
         where = f"{self.base}/" if self.base else ""
         files = ", ".join((f"{self.folder}/", self.listing) + self.copies)
         log.info("%s layout: mirroring %s{%s}", self.kind, where, files)
+        other = (self.root / self.base).parent / "cam1"
+        if self.kind == "euroc" and self.base and other.is_dir():
+            log.info("only cam0 is enhanced; run again on %s for stereo", other)
 
 
 Layout = DsoLayout | ListedLayout
