@@ -161,3 +161,30 @@ def test_bad_timestamps_name_the_file(euroc_dir, tmp_path):
     seq = make_dso(euroc_dir, tmp_path / "seq", 2)
     (seq / "times.txt").write_text("00000 zero 8.0\n00001 0.05 8.0\n")
     _assert_error(_enhance(seq, tmp_path / "out"), "times.txt", "'zero' is not a number")
+
+
+def test_full_disk_while_writing_frames_leaves_no_partial_file(frames, tmp_path, monkeypatch):
+    import errno
+
+    from hdrvo_cli.frames import atomic
+
+    real_open = open
+
+    class FullDisk:
+        """A file that accepts nothing, as on a full disk (the file itself is created)."""
+
+        def __init__(self, path, mode):
+            self.path, self.handle = path, real_open(path, mode)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.handle.close()
+
+        def write(self, data):
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+
+    monkeypatch.setattr(atomic, "open", FullDisk, raising=False)
+    _assert_error(_enhance(frames, tmp_path / "out", "-m", "none"), "no space left on device")
+    assert list((tmp_path / "out").iterdir()) == []
