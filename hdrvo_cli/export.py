@@ -19,7 +19,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,7 @@ import torch
 from torch import nn
 
 from .errors import HdrvoError
+from .frames.atomic import partial_path
 from .nets.base import MULTIPLE, EnhancementNet
 from .nets.weights import load_network
 
@@ -231,9 +231,7 @@ def export_model(model: str | Path, out: str | Path, fmt: str | None = None, *,
     if not out.parent.is_dir():
         raise HdrvoError(f"output folder does not exist: {out.parent}")
     net, card = load_network(model)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
+    tmp = partial_path(out)
     try:
         (export_onnx if fmt == "onnx" else export_torchscript)(net, tmp, card)
         report = ExportReport(out, fmt, net.name, net.recurrent)

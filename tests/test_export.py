@@ -126,7 +126,7 @@ def test_cli_export(weights, tmp_path) -> None:
     bad = runner.invoke(main, ["export", "--model", str(weights["small-cnn"]),
                                str(tmp_path / "x.bin")])
     assert bad.exit_code == 2 and "--format" in bad.output
-    assert not list(tmp_path.glob(".*.tmp"))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["small.onnx"]
 
 
 def test_export_refuses_untrained_names(tmp_path, monkeypatch) -> None:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import pickle
-import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import torch
 
 from .. import __version__
 from ..errors import HdrvoError
+from ..frames.atomic import partial_path
 from . import NETWORK_NAMES, EnhancementNet, build_network
 
 FORMAT = "hdrvo-weights/1"
@@ -89,14 +89,12 @@ def save_weights(path: str | Path, model: EnhancementNet, card: dict | None = No
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
     }
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    tmp = partial_path(path)
     try:
         torch.save(payload, tmp)
         os.replace(tmp, path)
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
     return full
 
 
