@@ -61,6 +61,20 @@ def test_round_trip_and_card(small_lstm_file) -> None:
         assert torch.equal(net(x)[0], loaded(x)[0])
 
 
+def test_half_storage(tmp_path) -> None:
+    torch.manual_seed(2)
+    net = build_network("small-cnn").eval()
+    card = save_weights(tmp_path / "half.pt", net, {}, half=True)
+    assert card["storage_dtype"] == "float16"
+    raw = torch.load(tmp_path / "half.pt", weights_only=True)["state_dict"]
+    assert raw["encoder.0.weight"].dtype == torch.float16
+    assert raw["encoder.1.num_batches_tracked"].dtype == torch.int64
+    loaded, _ = load_network(tmp_path / "half.pt")
+    assert loaded.encoder[0].weight.dtype == torch.float32
+    torch.testing.assert_close(loaded.encoder[0].weight, net.encoder[0].weight, atol=1e-3,
+                               rtol=1e-3)
+
+
 def test_path_through_registry(small_lstm_file) -> None:
     path, net = small_lstm_file
     enhancer = create_enhancer(str(path))

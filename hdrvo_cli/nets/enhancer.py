@@ -91,7 +91,8 @@ def network_enhancer(model: str | Path | EnhancementNet, device: str = "cpu",
     """The registry factory: a network name, weights path or in-memory network as an Enhancer.
 
     Names and paths load through :func:`hdrvo_cli.nets.weights.load_network` (a name without
-    trained weights raises :class:`HdrvoError`). ``threads`` sets torch's intra-op threads
+    trained weights raises :class:`HdrvoError`); an in-memory network is used as is (switched
+    to eval mode, and to channels_last on CPU). ``threads`` sets torch's intra-op threads
     for the whole process (None: torch's default, one per core); when the VO process shares
     the cores, 1 thread avoids OpenMP stalls (measured in benchmarks/bench_nets.py). Options
     meant for other enhancers are ignored.

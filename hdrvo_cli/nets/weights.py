@@ -75,18 +75,25 @@ def model_card(model: EnhancementNet, card: dict | None = None) -> dict:
     return full
 
 
-def save_weights(path: str | Path, model: EnhancementNet, card: dict | None = None) -> dict:
+def save_weights(path: str | Path, model: EnhancementNet, card: dict | None = None, *,
+                 half: bool = False) -> dict:
     """Write ``model``'s weights and card to ``path`` atomically; returns the full card.
 
-    Parent folders are created; an existing file is replaced (callers guard overwrites).
+    ``half`` stores floating-point tensors as float16 (half the file: ft-cnn 81 -> 41 MiB,
+    ft-lstm 124 -> 62 MiB); loading casts them back to float32. Parent folders are created;
+    an existing file is replaced (callers guard overwrites).
     """
     path = Path(path)
     full = model_card(model, card)
+    full["storage_dtype"] = "float16" if half else "float32"
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    if half:
+        tensors = {k: v.half() if v.is_floating_point() else v for k, v in tensors.items()}
     payload = {
         "format": FORMAT,
         "card": full,
         "card_json": json.dumps(full, indent=1),
-        "state_dict": {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()},
+        "state_dict": tensors,
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = partial_path(path)
