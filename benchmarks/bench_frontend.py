@@ -40,6 +40,17 @@ TABLES = ("tracked_share", "inliers", "keypoints", "track_length")
 SLIDER_DEGRADATIONS = ("dark", "light-off", "overexposed:gain=24", "exposure-ramp")
 
 
+def cpu_name() -> str:
+    """The CPU model from /proc/cpuinfo where there is one."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def usable_methods(methods: list[str]) -> list[str]:
     """The methods whose enhancer can be created here; the others are reported on stderr."""
     usable = []
@@ -95,7 +106,7 @@ def main() -> None:
     args = parser.parse_args()
     methods = usable_methods([m for m in args.methods.split(",") if m])
     print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPU cores; "
+        f"machine: {cpu_name()}, {os.cpu_count()} CPU cores; "
         f"methods: {', '.join(methods)}\n"
     )
     runs = []
