@@ -36,7 +36,7 @@ import numpy as np
 
 from .degrade import degrade_frames, parse_degradation
 from .enhance import enhance_sequence, enhancer_options
-from .enhancers.registry import Enhancer, create_enhancer
+from .enhancers.registry import Enhancer, available_enhancers, create_enhancer
 from .errors import HdrvoError
 from .frames import Frame, open_sink, open_source
 from .frames.atomic import atomic_write
@@ -248,6 +248,14 @@ def _degraded_input(spec: SequenceSpec, out: Path, seed: int) -> Path:
     return dst
 
 
+def _model_id(model: str) -> str:
+    """A model name, or a weights file's absolute path and modification time (cache key)."""
+    path = Path(model)
+    if model in available_enhancers() or not path.is_file():
+        return model
+    return f"{path.resolve()}@{path.stat().st_mtime_ns}"
+
+
 def _enhanced(
     source: Path,
     spec: SequenceSpec,
@@ -356,13 +364,25 @@ def _check_outputs(out: Path, overwrite: bool) -> None:
         shutil.rmtree(out / "vo")
 
 
-def _enhancers(methods: Sequence[str], device: str) -> dict[str, Enhancer]:
+def method_labels(methods: Sequence[str]) -> dict[str, str]:
+    """Column label -> model: registered names as they are, weights files by file stem
+    (``runs/small-cnn/small-cnn.pt`` -> ``small-cnn``, made unique with ``-2`` ...)."""
+    labels: dict[str, str] = {}
+    for model in dict.fromkeys(methods):
+        base = model if model in available_enhancers() else Path(model).stem or model
+        label, k = base, 2
+        while label in labels:
+            label, k = f"{base}-{k}", k + 1
+        labels[label] = model
+    return labels
+
+
+def _enhancers(models: dict[str, str], device: str) -> dict[str, Enhancer]:
     """Create every method first, so a network without weights fails before any work."""
-    enhancers = {}
-    for method in methods:
-        options = enhancer_options(method, device=device)
-        enhancers[method] = create_enhancer(method, **options)
-    return enhancers
+    return {
+        label: create_enhancer(model, **enhancer_options(model, device=device))
+        for label, model in models.items()
+    }
 
 
 def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
@@ -475,8 +495,8 @@ def evaluate(
     ``overwrite``.
     """
     out = Path(out)
-    methods = list(dict.fromkeys(methods))
-    if not methods:
+    models = method_labels(methods)
+    if not models:
         raise HdrvoError("no methods given")
     if trials < 1 or jobs < 1:
         raise HdrvoError("--trials and --jobs must be at least 1")
@@ -486,15 +506,15 @@ def evaluate(
         sequences, ground_truth=ground_truth, degradations=degradations, recorded=recorded
     )
     _check_outputs(out, overwrite)
-    enhancers = _enhancers(methods, device)
+    enhancers = _enhancers(models, device)
     out.mkdir(parents=True, exist_ok=True)
     cells: dict[tuple[str, str], Cell] = {}
     queued: list[tuple[Cell, SequenceSpec, VoInput, list[VoJob]]] = []
     for spec in specs:
         source = _degraded_input(spec, out, seed)
-        for method in methods:
-            options = enhancer_options(method, device=device)
-            folder = _enhanced(source, spec, method, enhancers[method], out, options)
+        for method, model in models.items():
+            recipe = {"model": _model_id(model), **enhancer_options(model, device=device)}
+            folder = _enhanced(source, spec, method, enhancers[method], out, recipe)
             summary, inliers = _frontend(folder, spec, f"{spec.name} / {method}")
             cell = cells[spec.name, method] = Cell(spec.name, method, summary, inliers)
             if vo_cmd is None:
@@ -518,7 +538,7 @@ def evaluate(
     report = EvaluationReport(
         out,
         [s.name for s in specs],
-        methods,
+        list(models),
         cells,
         vo=vo_cmd is not None,
         ground_truth=any(s.ground_truth for s in specs),
@@ -533,7 +553,8 @@ def evaluate(
             }
             for s in specs
         ],
-        "methods": methods,
+        "methods": list(models),
+        "models": models,
         "vo_cmd": vo_cmd,
         "trials": trials,
         "min_inliers": MIN_INLIERS,

@@ -146,3 +146,20 @@ def test_template_checks_and_best_columns():
     assert best_columns([1.0, None, 3.0, 3.0], "tracked_percent") == {2, 3}
     assert best_columns([1.5, None, 0.7], "ate_percent") == {2}
     assert best_columns([None, None], "ate_percent") == set()
+
+
+def test_a_weights_file_is_a_method_labelled_by_its_stem(tiny_slider, tmp_path):
+    torch = pytest.importorskip("torch")
+    from hdrvo_cli.nets import build_network
+    from hdrvo_cli.nets.weights import save_weights
+
+    torch.manual_seed(0)
+    weights = tmp_path / "nets" / "my-net.pt"
+    save_weights(weights, build_network("small-cnn"), {})
+    report = evaluate([tiny_slider / "images"], tmp_path / "eval", methods=["none", str(weights)],
+                      device="cpu")  # fmt: skip
+    assert report.methods == ["none", "my-net"]
+    enhanced = tmp_path / "eval" / "enhanced" / "slider_tiny" / "my-net"
+    assert len(list(enhanced.glob("*.png"))) == 14
+    recipe = json.loads(enhanced.with_suffix(".json").read_text())
+    assert recipe["options"]["model"].startswith(str(weights.resolve()))
