@@ -6,8 +6,9 @@ Runs :func:`hdrvo_cli.evaluate.evaluate` without VO (front-end metrics only, see
 - the synthetic condition sequences (every sub-folder of ``--synthetic`` that
   :func:`hdrvo_cli.frames.open_source` reads; skipped with a note when absent), and
 - the real RPG ``slider_depth`` sequence as recorded and with the four photometric
-  degradations of :mod:`hdrvo_cli.degrade` applied in linear space (dark, light-off,
-  overexposed with gain 24, exposure-ramp; otherwise default parameters, seed 0),
+  degradations of :mod:`hdrvo_cli.degrade` applied in linear space (dark, also with
+  factor 0.03, light-off, overexposed with gain 24, exposure-ramp; otherwise default
+  parameters, seed 0),
 
 for every method in ``--methods`` whose enhancer can be created (networks without weights
 are left out with a note on stderr). Prints Markdown tables (best per row in bold) to
@@ -36,8 +37,11 @@ DEFAULT_SLIDER = ROOT.parent / "shared/data/rpg_slider_depth/images"
 DEFAULT_SYNTHETIC = Path("/work/data/testseq")
 TABLES = ("tracked_share", "inliers", "keypoints", "track_length")
 # the slider is recorded dim (mean 58/255): the default gain 8 clips only ~16 % of its pixels,
-# gain 24 about 44 %, which is what over-exposure means here
-SLIDER_DEGRADATIONS = ("dark", "light-off", "overexposed:gain=24", "exposure-ramp")
+# gain 24 about 44 %, which is what over-exposure means here; dark:factor=0.03 (5 stops
+# under) is a harder darkening next to the default 0.1
+SLIDER_DEGRADATIONS = (
+    "dark", "dark:factor=0.03", "light-off", "overexposed:gain=24", "exposure-ramp",
+)  # fmt: skip
 
 
 def cpu_name() -> str:
