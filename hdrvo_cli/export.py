@@ -130,13 +130,14 @@ def _trace(net: EnhancementNet) -> tuple[nn.Module, tuple[torch.Tensor, ...]]:
 
 
 def export_torchscript(net: EnhancementNet, path: Path, card: dict) -> None:
-    """Trace ``net`` (eval mode, CPU, fp32) and save it as TorchScript at ``path``."""
+    """Trace ``net`` (eval mode, CPU, fp32), freeze it (weights inlined, batch-norm folded
+    into the convolutions) and save it as TorchScript at ``path``."""
     wrapper, example = _trace(net)
     extra = {"model_card.json": json.dumps(card), "io.json": json.dumps(io_description(net))}
     with torch.no_grad(), warnings.catch_warnings():
         # tracer warnings and TorchScript's deprecation notice (C++ still loads it with libtorch)
         warnings.simplefilter("ignore")
-        traced = torch.jit.trace(wrapper, example, check_trace=False)
+        traced = torch.jit.freeze(torch.jit.trace(wrapper, example, check_trace=False))
         torch.jit.save(traced, str(path), _extra_files=extra)
 
 
