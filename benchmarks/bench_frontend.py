@@ -31,6 +31,7 @@ from hdrvo_cli.enhancers.registry import available_enhancers, create_enhancer
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.evaluate import METRICS, EvaluationReport, best_columns, evaluate, format_value
 from hdrvo_cli.frames import open_source
+from hdrvo_cli.synth.sequences import CONDITIONS
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SLIDER = ROOT.parent / "shared/data/rpg_slider_depth/images"
@@ -73,8 +74,10 @@ def synthetic_sequences(folder: Path) -> list[Path]:
     if not folder.is_dir():
         print(f"bench_frontend: no synthetic sequences at {folder}", file=sys.stderr)
         return []
+    order = {name: i for i, name in enumerate(CONDITIONS)}  # the paper's order first
+    subs = [p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")]
     found = []
-    for sub in sorted(p for p in folder.iterdir() if p.is_dir()):
+    for sub in sorted(subs, key=lambda p: (order.get(p.name, len(order)), p.name)):
         try:
             with open_source(sub):
                 found.append(sub)
