@@ -352,3 +352,15 @@ def test_dso_times_with_the_wrong_line_count_are_not_mirrored(euroc_dir, tmp_pat
     assert "has 2 lines for 3 images" in caplog.text
     assert not (tmp_path / "out" / "times.txt").exists()
     assert len(list((tmp_path / "out" / "images").iterdir())) == 3
+
+
+@pytest.mark.parametrize("format", ["tif", "pgm", "bmp"])
+def test_lossless_format_round_trip_is_bit_exact(euroc_dir, tmp_path, format):
+    copy_frames(euroc_dir, tmp_path / "in", 2)
+    _copy_through(tmp_path / "in", tmp_path / "out", format=format)
+    written = sorted((tmp_path / "out").iterdir())
+    assert [p.suffix for p in written] == [f".{format}"] * 2
+    assert all(
+        np.array_equal(a, b)
+        for a, b in zip(read_folder(tmp_path / "in"), _as8(_frames(tmp_path / "out")), strict=True)
+    )
