@@ -6,6 +6,8 @@ import json
 
 import click
 
+from ..synth.sequences import CONDITIONS  # plain names; mitsuba is imported only to render
+
 
 def _size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
     try:
@@ -52,4 +54,38 @@ def sets(out: str, scenes: int, first: int, poses: int, setups: int, size: tuple
         out, scenes=scenes, first=first, poses=poses, setups=setups, width=size[0],
         height=size[1], spp=spp, fov=fov, seed=seed, split=split, variant=variant,
         overwrite=overwrite, resume=resume)
+    click.echo(json.dumps(summary))
+
+
+@command.command(
+    "sequences",
+    epilog="Example: hdrvo synth sequences data/testseq --frames 300 --size 752x480 --seed 0",
+)
+@click.argument("out", metavar="OUT")
+@click.option("--conditions", default=",".join(CONDITIONS), show_default=True,
+              help="Comma-separated test conditions to render.")
+@click.option("--frames", type=click.IntRange(10), default=300, show_default=True,
+              help="Frames per sequence.")
+@click.option("--size", default="752x480", show_default=True, callback=_size,
+              help="Frame size WIDTHxHEIGHT.")
+@click.option("--spp", type=click.IntRange(1), default=8, show_default=True,
+              help="Samples per pixel per light layer.")
+@click.option("--fov", type=float, default=75.0, show_default=True,
+              help="Horizontal field of view in degrees.")
+@click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate.")
+@click.option("--variant", default="llvm_ad_mono", show_default=True, help="Mitsuba variant.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+@click.option("--keep-layers", is_flag=True, help="Keep the per-light layer cache OUT/.layers.")
+@click.option("--resume", is_flag=True, help="Continue an interrupted run in OUT.")
+@click.option("--overwrite", is_flag=True, help="Replace existing sequences in OUT.")
+def sequences(out: str, conditions: str, frames: int, size: tuple[int, int], spp: int,
+              fov: float, fps: float, variant: str, seed: int, keep_layers: bool, resume: bool,
+              overwrite: bool) -> None:
+    """Test sequences (DSO layout + TUM groundtruth.txt) for the nine lighting conditions."""
+    from ..synth.sequences import render_test_sequences
+
+    summary = render_test_sequences(
+        out, conditions=tuple(c.strip() for c in conditions.split(",") if c.strip()),
+        frames=frames, width=size[0], height=size[1], spp=spp, fov=fov, fps=fps, seed=seed,
+        variant=variant, keep_layers=keep_layers, overwrite=overwrite, resume=resume)
     click.echo(json.dumps(summary))

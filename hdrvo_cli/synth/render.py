@@ -63,10 +63,11 @@ class LayerRenderer:
         variant: str = "llvm_ad_rgb",
         integrator: str = "path",
         max_depth: int = 3,
+        sampler: str = "independent",
     ) -> None:
         self.mi = require_mitsuba(variant)
         self.spec, self.width, self.height, self.fov, self.spp = spec, width, height, fov, spp
-        self.variant = variant
+        self.variant, self.sampler = variant, sampler
         self.mono = "mono" in variant
         self.lights = [light["name"] for light in spec["lights"]]
         integ = {"type": integrator}
@@ -168,7 +169,7 @@ class LayerRenderer:
             "film": {"type": "hdrfilm", "width": self.width, "height": self.height,
                      "rfilter": {"type": "box"},
                      "pixel_format": "luminance" if self.mono else "rgb"},
-            "sampler": {"type": "independent", "sample_count": self.spp},
+            "sampler": {"type": self.sampler, "sample_count": self.spp},
         })
 
     def render(self, pose: np.ndarray, lights: tuple[str, ...], seed: int = 0) -> np.ndarray:
