@@ -54,10 +54,11 @@ def gradient_magnitude(image: np.ndarray) -> np.ndarray:
 def gradient_information(image: np.ndarray) -> float:
     """The paper's g(y): sum of squared Sobel gradient norms of ``(H, W)`` float32 [0, 1].
 
-    Units: (gray levels per pixel)^2, summed over all pixels; computed in float64.
+    Units: (gray levels per pixel)^2, summed over all pixels; the sums are accumulated in
+    float64 by ``cv2.norm``.
     """
     gx, gy = sobel_gradients(image)
-    return float(np.sum(gx.astype(np.float64) ** 2 + gy.astype(np.float64) ** 2))
+    return float(cv2.norm(gx, cv2.NORM_L2SQR) + cv2.norm(gy, cv2.NORM_L2SQR))
 
 
 def shim_magnitude(image: np.ndarray) -> np.ndarray:
