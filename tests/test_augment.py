@@ -174,3 +174,16 @@ def test_bad_layouts_give_one_line_errors(tmp_path):
         result = runner.invoke(main, args)
         assert result.exit_code == 2 and result.output.startswith("hdrvo: error:")
         assert result.output.count("\n") == 1 and "Traceback" not in result.output
+
+
+def test_split_comes_from_synth_metadata(tmp_path):
+    src = _generic(tmp_path / "coll" / "test_00000", poses=2)
+    (src / "synth.json").write_text(json.dumps({"split": "test"}))
+    _generic(tmp_path / "coll" / "train_00000", poses=2)
+    (tmp_path / "coll" / "train_00000" / "synth.json").write_text(json.dumps({"split": "train"}))
+    # a scene still rendering (no synth.json) is left out of a synth collection
+    _generic(tmp_path / "coll" / "train_00001", poses=2)
+    out = tmp_path / "out"
+    build_training_set(tmp_path / "coll", out, counts={("pair", "small"): 1}, seed=0)
+    split = {e["scene"]: e["split"] for e in _manifest(out)}
+    assert split == {"test_00000": "test", "train_00000": "train"}

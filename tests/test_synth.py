@@ -140,3 +140,42 @@ def test_synth_without_mitsuba_is_one_clear_line(tmp_path, monkeypatch):
     result = CliRunner().invoke(main, ["synth", "sets", str(tmp_path / "o"), "--size", "8x8"])
     assert result.exit_code == 2
     assert result.output.count("\n") == 1 and "hdrvo: error:" in result.output
+
+
+def test_test_sequences_layout_ground_truth_and_held_out_split(tmp_path):
+    _mitsuba()
+    from hdrvo_cli.synth.sequences import schedule, test_rooms
+    from hdrvo_cli.vo.calib import _read_dso
+
+    result = CliRunner().invoke(main, [
+        "synth", "sequences", str(tmp_path / "seq"), "--conditions", "switch,low-texture",
+        "--frames", "12", "--size", "48x32", "--spp", "1"])
+    assert result.exit_code == 0, result.output
+    for condition in ("switch", "low-texture"):
+        folder = tmp_path / "seq" / condition
+        images = sorted((folder / "images").iterdir())
+        times = (folder / "times.txt").read_text().splitlines()
+        gt = [ln for ln in (folder / "groundtruth.txt").read_text().splitlines()
+              if not ln.startswith("#")]
+        assert len(images) == len(times) == len(gt) == 12
+        assert all(len(line.split()) == 3 for line in times)
+        assert all(len(line.split()) == 8 for line in gt)
+        assert cv2_shape(images[0]) == (32, 48)
+        calib = _read_dso(folder / "camera.txt")
+        assert calib.size == (48, 32) and calib.fx > 0
+        meta = json.loads((folder / "synth.json").read_text())
+        assert meta["split"] == "test" and len(meta["cameras"]) == 12
+    assert not (tmp_path / "seq" / ".layers").exists()  # cache removed after success
+    weights, _ = schedule("switch", 100)
+    assert len({tuple(sorted(w)) for w in weights}) >= 2  # lights really toggle
+    rooms = test_rooms(0)
+    for spec in rooms.values():
+        textures = [s["texture"] for s in (*spec["surfaces"].values(), *spec["objects"])]
+        assert all(t["name"] in PHOTOS["test"] for t in textures if t["kind"] == "photo")
+        assert all(t["seed"] >= 2**30 for t in textures if t["kind"] in PROCEDURAL)
+
+
+def cv2_shape(path):
+    import cv2
+
+    return cv2.imread(str(path), cv2.IMREAD_UNCHANGED).shape

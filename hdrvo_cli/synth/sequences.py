@@ -219,4 +219,6 @@ def render_test_sequences(
                          "seconds_per_frame": per_frame}
         if not keep_layers:
             shutil.rmtree(cache)
+            if not any(cache.parent.iterdir()):
+                cache.parent.rmdir()
     return {"out": str(out), "conditions": list(conditions), "timings": timings}
