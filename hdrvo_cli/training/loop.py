@@ -127,6 +127,20 @@ def transfer_weights(source: dict[str, torch.Tensor], target: nn.Module) -> tupl
     return len(matched), len(own) - len(matched)
 
 
+def init_from_scratch(net: nn.Module) -> None:
+    """torchvision's VGG initialization (Kaiming-normal, fan-out, zero bias) for every conv.
+
+    PyTorch's default conv init shrinks activations layer by layer; through VGG19's 16 convs
+    the signal all but vanishes and a from-scratch ft-* network learns a constant image.
+    Used when a network starts from neither --init weights nor ImageNet VGG19.
+    """
+    for module in net.modules():
+        if isinstance(module, (nn.Conv2d, nn.ConvTranspose2d)):
+            nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
+            if module.bias is not None:
+                nn.init.zeros_(module.bias)
+
+
 def _atomic_write(path: Path, write) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     write(tmp)
@@ -230,6 +244,9 @@ class _Stage:
         torch.manual_seed(opts.seed)
         self.net = build_network(model_name, **opts.network).to(device)
         self.init_info = None
+        if init is None and "init_vgg19" not in opts.network and model_name.startswith("ft-"):
+            init_from_scratch(self.net)
+            self.init_info = {"from": "scratch (Kaiming-normal fan-out convs)"}
         if init is not None:
             copied, fresh = transfer_weights(init["state"], self.net)
             self.init_info = {"from": init["source"], "tensors_copied": copied,
