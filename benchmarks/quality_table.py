@@ -5,7 +5,7 @@ without structure) to stdout; ``--json FILE`` also writes the numbers. Networks 
 shipped weights are left out with a note on stderr. Prints; asserts nothing.
 
     python benchmarks/quality_table.py --frames 40 --json /tmp/quality.json
-    python benchmarks/quality_table.py --sequences /work/data/testseq --frames 60
+    python benchmarks/quality_table.py --testseq /work/data/testseq --frames 60
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from hdrvo_cli.quality import (
     NETWORKS,
     euroc_views,
     exposure_stack_views,
+    heldout_views,
     quality_table,
     render_markdown,
     results_json,
@@ -45,14 +46,16 @@ def _available(names: list[str]) -> list[str]:
     return kept
 
 
-def _sequence_sets(root: Path, frames: int) -> list:
-    """Each subfolder of ``root`` is one condition of one path (DSO layout: images/)."""
-    folders = {p.name: (p / "images" if (p / "images").is_dir() else p)
-               for p in sorted(root.iterdir()) if p.is_dir()}
+def _test_sequence_sets(root: Path, frames: int) -> list:
+    """``hdrvo synth sequences`` output: the main-room conditions share one path (frame i is
+    one pose in all of them: invariance across conditions); ``low-texture`` is another room."""
+    folders = {p.name: p / "images" for p in sorted(root.iterdir()) if (p / "images").is_dir()}
     if not folders:
-        raise HdrvoError(f"no sequence folders in {root}")
-    return [sequence_views(f"synthetic {name}", {name: path}, frames)
-            for name, path in folders.items()]
+        raise HdrvoError(f"no test sequences (CONDITION/images/) in {root}")
+    other = {k: v for k, v in folders.items() if k == "low-texture"}
+    main_room = {k: v for k, v in folders.items() if k not in other}
+    sets = [sequence_views("synthetic test sequences", main_room, frames)] if main_room else []
+    return sets + [sequence_views(f"synthetic {k}", {k: v}, frames) for k, v in other.items()]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -62,22 +65,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--frames", type=int, default=40,
                         help="frames per sequence (EuRoC, synthetic sequences)")
     parser.add_argument("--data", type=Path, default=DATA, help="the shared real data folder")
-    parser.add_argument("--sequences", type=Path, action="append", default=[],
-                        help="folder of synthetic test sequences (one subfolder each)")
-    parser.add_argument("--same-path", type=Path, action="append", default=[],
-                        help="folder whose subfolders are one path under several "
-                             "conditions (frame i = same pose: adds invariance)")
+    parser.add_argument("--testseq", type=Path,
+                        help="output of `hdrvo synth sequences` (CONDITION/images/ folders)")
+    parser.add_argument("--heldout", type=Path,
+                        help="an `hdrvo augment` set: score its held-out scenes")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
     args = parser.parse_args(argv)
 
-    view_sets = []
-    for root in args.same_path:
-        folders = {p.name: (p / "images" if (p / "images").is_dir() else p)
-                   for p in sorted(root.iterdir()) if p.is_dir()}
-        view_sets.append(sequence_views(f"synthetic {root.name}", folders, args.frames))
-    for root in args.sequences:
-        view_sets += _sequence_sets(root, args.frames)
+    view_sets = _test_sequence_sets(args.testseq, args.frames) if args.testseq else []
+    if args.heldout:
+        view_sets.append(heldout_views(args.heldout))
     view_sets.append(euroc_views(args.data / "euroc_v1_01_micro", frames=args.frames))
     view_sets.append(exposure_stack_views(args.data / "memorial_exposures"))
     enhancers = _available(args.enhancers.split(","))

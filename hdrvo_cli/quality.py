@@ -34,7 +34,7 @@ from .enhancers.registry import Enhancer, create_enhancer
 from .errors import HdrvoError
 from .frames import open_source
 from .gradstats import GainMeter
-from .imageconv import to_gray
+from .imageconv import to_float, to_gray
 from .ssim import ssim_images
 
 CLASSICAL = ("none", "normalize", "ghe", "clahe")
@@ -106,6 +106,42 @@ def sequence_views(name: str, folders: dict[str, Path], frames: int | None = 40)
     views = {key: v[:count] for key, v in views.items()}
     groups = [[(key, i) for key in views] for i in range(count)] if len(views) > 1 else []
     return ViewSet(name, views, groups)
+
+
+def heldout_views(data: Path, set_name: str = "small", val_fraction: float = 0.1,
+                  seed: int = 0, limit: int = 48) -> ViewSet:
+    """Held-out samples of an ``hdrvo augment`` set: its ``test`` split if it has one, else
+    the scenes ``hdrvo train`` holds out for validation (same ``val_fraction`` and ``seed``).
+
+    Each triplet's two illuminations form a same-pose group (invariance); each recurrent
+    pair is a 2-frame view (temporal); at most ``limit`` of each, evenly spread.
+    """
+    from .training.dataset import read_image, read_manifest, split_scenes
+
+    records = [r for r in read_manifest(data) if r.set == set_name]
+    held = [r for r in records if r.split == "test"]
+    if not held:
+        held = split_scenes([r for r in records if r.split == "train"], val_fraction, seed)[1]
+
+    def spread(kind: str) -> list:
+        chosen = [r for r in held if r.kind == kind]
+        step = max(1, len(chosen) // limit)
+        return chosen[::step][:limit]
+
+    def gray(path: Path) -> np.ndarray:
+        return to_gray(to_float(read_image(path)))
+
+    views: dict[str, list[np.ndarray]] = {}
+    groups = []
+    for r in spread("triplet"):
+        views[f"{r.id}/y1"], views[f"{r.id}/y2"] = [gray(r.files["y1"])], [gray(r.files["y2"])]
+        groups.append([(f"{r.id}/y1", 0), (f"{r.id}/y2", 0)])
+    for r in spread("recurrent"):
+        views[r.id] = [gray(r.files["input0"]), gray(r.files["input1"])]
+    if not views:
+        raise HdrvoError(f"no held-out triplets or recurrent pairs in set {set_name} of {data}")
+    scenes = sorted({r.scene for r in held})
+    return ViewSet(f"synthetic held-out scenes ({', '.join(scenes)})", views, groups)
 
 
 def _mean(values: list[float]) -> float | None:

@@ -42,3 +42,20 @@ def test_euroc_views_degrade_each_frame(euroc_dir):
     assert list(views.views) == ["original", "dark"]
     assert views.views["dark"][0].mean() < 0.5 * views.views["original"][0].mean()
     assert views.groups[2] == [("original", 2), ("dark", 2)]
+
+
+def test_heldout_views_use_the_validation_scenes(tmp_path):
+    from test_train import make_manifest
+
+    from hdrvo_cli.quality import heldout_views
+    from hdrvo_cli.training.dataset import read_manifest, split_scenes
+
+    data = make_manifest(tmp_path / "data")
+    views = heldout_views(data, val_fraction=0.34)
+    train_records = [r for r in read_manifest(data) if r.split == "train"]
+    held = {r.scene for r in split_scenes(train_records, 0.34, 0)[1]}
+    assert views.name.endswith(f"({', '.join(sorted(held))})")
+    # 4 poses of the held-out scene: 4 triplets (2 single-frame views each) + 4 recurrent pairs
+    assert len(views.groups) == 4 and views.frames == 4 * 2 + 4 * 2
+    quality = measure(create_enhancer("clahe"), views)
+    assert quality.temporal is not None and quality.invariance is not None

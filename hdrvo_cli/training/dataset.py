@@ -119,7 +119,8 @@ def split_scenes(records: list[Record], val_fraction: float,
     return ([r for r in records if r.scene not in held], [r for r in records if r.scene in held])
 
 
-def _read(path: Path) -> np.ndarray:
+def read_image(path: Path) -> np.ndarray:
+    """An 8- or 16-bit PNG as stored: (H, W) gray or (H, W, 3) RGB integers."""
     image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None:
         raise HdrvoError(f"cannot read training image {path}")
@@ -149,7 +150,7 @@ class SampleSet:
 
     def _image(self, path: Path, gray: bool) -> np.ndarray:
         if path not in self._cache:
-            self._cache[path] = _read(path)
+            self._cache[path] = read_image(path)
         image = to_float(self._cache[path])
         return to_gray(image) if gray or image.ndim == 2 else image
 
