@@ -118,7 +118,8 @@ def heldout_views(data: Path, set_name: str = "small", val_fraction: float = 0.1
     """
     from .training.dataset import read_image, read_manifest, split_scenes
 
-    records = [r for r in read_manifest(data) if r.set == set_name]
+    records = [r for r in read_manifest(data)
+               if r.set == set_name and r.kind in ("triplet", "recurrent")]
     held = [r for r in records if r.split == "test"]
     if not held:
         held = split_scenes([r for r in records if r.split == "train"], val_fraction, seed)[1]
