@@ -3,7 +3,8 @@
 For each network (small-cnn, small-lstm, ft-cnn, ft-lstm), frame size (160x120, 256x160,
 752x480) and execution path, a fresh subprocess builds the network (random weights: speed
 and memory do not depend on the values), prepares the path, then streams frames one at a
-time (recurrent state carried, batch 1) and reports the median ms/frame and memory:
+time (recurrent state carried, batch 1) and reports the median and best ms/frame (the best
+frame shows what the hardware does when no other process takes the cores) and memory:
 
 - ``eager``: PyTorch eager, fp32, contiguous (NCHW) tensors;
 - ``eager-cl``: eager fp32 with channels_last tensors (what ``hdrvo enhance`` uses on CPU);
@@ -14,7 +15,9 @@ time (recurrent state carried, batch 1) and reports the median ms/frame and memo
 Memory: ``peak`` is the process's peak resident set while streaming (VmHWM after resetting
 it through /proc/self/clear_refs once the path is prepared: weights + runtime + activations);
 ``delta`` is that peak minus the resident set before the first frame (activations and
-workspace). Prints a Markdown table; asserts nothing.
+workspace). ``--threads 1`` pins torch and ONNX Runtime to one intra-op thread: on a shared
+2-core box the default (one OpenMP thread per core) stalls whenever another process holds a
+core. Prints a Markdown table; asserts nothing.
 
     python benchmarks/bench_nets.py [--nets small-cnn,ft-cnn] [--sizes 160x120,752x480]
         [--paths eager,ort] [--seconds 3] [--threads 1] [--json out.json]
@@ -140,7 +143,7 @@ def worker(name: str, size: str, path: str, seconds: float, threads: int) -> dic
         times.append((time.perf_counter() - t) * 1000)
     peak = _status_kib("VmHWM")  # without the reset: the peak since the process started
     return {"net": name, "size": size, "path": path, "threads": threads,
-            "ms": statistics.median(times),
+            "ms": statistics.median(times), "best_ms": min(times),
             "frames": len(times), "peak_mib": peak / 1024, "delta_mib": (peak - before) / 1024,
             "peak_exact": exact}
 
@@ -161,11 +164,11 @@ def _machine() -> str:
 
 
 def _table(rows: list[dict]) -> str:
-    lines = ["| network | size | path | ms/frame | peak MiB | delta MiB | paper ms (GPU) | "
-             "paper MiB |", "|---|---|---|---:|---:|---:|---:|---:|"]
+    lines = ["| network | size | path | ms/frame median | best | peak MiB | delta MiB | "
+             "paper ms (GPU) | paper MiB |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         paper = PAPER.get((r["net"], r["size"]))
-        ms = f"{r['ms']:.1f}" if "ms" in r else f"failed: {r['error']}"
+        ms = f"{r['ms']:.1f} | {r['best_ms']:.1f}" if "ms" in r else f"failed: {r['error']} | -"
         mem = (f"{r['peak_mib']:.0f} | {r['delta_mib']:.0f}" if "ms" in r else "- | -")
         lines.append(f"| {r['net']} | {r['size']} | {r['path']} | {ms} | {mem} | "
                      f"{paper[0] if paper else ''} | {paper[1] if paper else ''} |")
@@ -179,8 +182,9 @@ def _target_lines(rows: list[dict]) -> str:
         done = [r for r in rows if r["net"] == name and r["size"] == "752x480" and "ms" in r]
         if done:
             best = min(done, key=lambda r: r["ms"])
-            lines.append(f"- {name} at 752x480: fastest {best['path']} {best['ms']:.1f} ms = "
-                         f"{best['ms'] / TARGET_MS:.2f} x the {TARGET_MS:.0f} ms target")
+            lines.append(f"- {name} at 752x480: fastest {best['path']} {best['ms']:.1f} ms "
+                         f"(median) = {best['ms'] / TARGET_MS:.2f} x the {TARGET_MS:.0f} ms "
+                         "target")
     return "\n".join(lines)
 
 
@@ -190,7 +194,8 @@ def main() -> None:
     parser.add_argument("--sizes", default=",".join(SIZES))
     parser.add_argument("--paths", default=",".join(PATHS))
     parser.add_argument("--seconds", type=float, default=3.0,
-                        help="time budget per configuration after 3 frames (default 3)")
+                        help="time budget per configuration after 3 frames (default 3); "
+                        "the median and the best frame are reported")
     parser.add_argument("--threads", type=int, default=0,
                         help="intra-op threads for torch and ONNX Runtime (default 0: their "
                         "defaults, one per core); 1 is far faster when other processes "
