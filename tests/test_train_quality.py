@@ -55,7 +55,8 @@ def test_heldout_views_use_the_validation_scenes(tmp_path):
     train_records = [r for r in read_manifest(data) if r.split == "train"]
     held = {r.scene for r in split_scenes(train_records, 0.34, 0)[1]}
     assert views.name.endswith(f"({', '.join(sorted(held))})")
-    # 4 poses of the held-out scene: 4 triplets (2 single-frame views each) + 4 recurrent pairs
-    assert len(views.groups) == 4 and views.frames == 4 * 2 + 4 * 2
+    # 4 poses per held-out scene: triplets (2 single-frame views each) + recurrent pairs
+    poses = 4 * len(held)
+    assert len(views.groups) == poses and views.frames == poses * 2 + poses * 2
     quality = measure(create_enhancer("clahe"), views)
     assert quality.temporal is not None and quality.invariance is not None
