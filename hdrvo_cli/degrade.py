@@ -14,7 +14,8 @@ Degradations (``DEGRADATIONS``, names used by the CLI and the benchmarks):
   goes out: the exposure becomes ``1 - fraction * (ambient + (1 - ambient) * blob)`` where
   ``blob`` is a Gaussian centred on the light (``center`` as fractions of width and height,
   ``sigma`` as a fraction of the larger side). The drop is largest near the light, so it is
-  not a global scale (defaults: fraction 0.85, ambient 0.5, centre (0.25, 0.3), sigma 0.35).
+  not a global scale (defaults: fraction 0.85, ambient 0.5, centre (0.25, 0.3), sigma 0.35;
+  ``ambient=1`` gives a uniform drop by ``fraction``).
 - ``overexposed``: exposure ``gain`` (default 8, three stops over) with sensor clipping.
 - ``exposure-ramp``: the exposure moves smoothly (cosine easing in log-exposure) from
   ``start`` (default 0.15) at the first frame to ``end`` (default 3.0) at the last.

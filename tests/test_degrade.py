@@ -99,6 +99,7 @@ def test_light_off_is_sudden_and_spatially_varying():
     gain = light_off_map((60, 80), fraction=0.85, ambient=0.5, center=(0.25, 0.3))
     assert gain.argmin() == np.ravel_multi_index((18, 20), gain.shape)
     assert 0.15 - 1e-6 <= gain.min() and gain.max() <= 1.0
+    np.testing.assert_allclose(light_off_map((6, 8), fraction=0.6, ambient=1.0), 0.4, atol=1e-6)
 
 
 def test_exposure_ramp_is_smooth_and_monotone():
