@@ -17,6 +17,29 @@ def _size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, 
     return width, height
 
 
+def _render_options(size: str, spp: int, variant: str):
+    """The options both subcommands share, with their own defaults."""
+    options = [
+        click.option("--size", default=size, show_default=True, callback=_size,
+                     help="Frame size WIDTHxHEIGHT."),
+        click.option("--spp", type=click.IntRange(1), default=spp, show_default=True,
+                     help="Samples per pixel per light layer."),
+        click.option("--fov", type=float, default=75.0, show_default=True,
+                     help="Horizontal field of view in degrees."),
+        click.option("--variant", default=variant, show_default=True, help="Mitsuba variant."),
+        click.option("--seed", type=int, default=0, show_default=True, help="Random seed."),
+        click.option("--resume", is_flag=True, help="Continue an interrupted run in OUT."),
+        click.option("--overwrite", is_flag=True, help="Replace existing output in OUT."),
+    ]
+
+    def decorate(func):
+        for option in reversed(options):
+            func = option(func)
+        return func
+
+    return decorate
+
+
 @click.group("synth", epilog="Needs the [synth] extra: pip install 'hdrvo[synth]'.")
 def command() -> None:
     """Physically based synthetic data: per-light Mitsuba layers through a camera model."""
@@ -32,18 +55,9 @@ def command() -> None:
               help="Poses per scene, along a short smooth path.")
 @click.option("--setups", type=click.IntRange(2), default=5, show_default=True,
               help="Lighting setups (+ cameras) per scene, one subfolder each.")
-@click.option("--size", default="376x240", show_default=True, callback=_size,
-              help="Render size WIDTHxHEIGHT.")
-@click.option("--spp", type=click.IntRange(1), default=16, show_default=True,
-              help="Samples per pixel per light layer.")
-@click.option("--fov", type=float, default=75.0, show_default=True,
-              help="Horizontal field of view in degrees.")
 @click.option("--split", type=click.Choice(["train", "test"]), default="train",
               show_default=True, help="Scene/texture pool; test is held out from training.")
-@click.option("--variant", default="llvm_ad_rgb", show_default=True, help="Mitsuba variant.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
-@click.option("--resume", is_flag=True, help="Skip scenes already complete in OUT.")
-@click.option("--overwrite", is_flag=True, help="Replace an existing OUT.")
+@_render_options(size="376x240", spp=16, variant="llvm_ad_rgb")
 def sets(out: str, scenes: int, first: int, poses: int, setups: int, size: tuple[int, int],
          spp: int, fov: float, split: str, variant: str, seed: int, resume: bool,
          overwrite: bool) -> None:
@@ -66,18 +80,9 @@ def sets(out: str, scenes: int, first: int, poses: int, setups: int, size: tuple
               help="Comma-separated test conditions to render.")
 @click.option("--frames", type=click.IntRange(10), default=300, show_default=True,
               help="Frames per sequence.")
-@click.option("--size", default="752x480", show_default=True, callback=_size,
-              help="Frame size WIDTHxHEIGHT.")
-@click.option("--spp", type=click.IntRange(1), default=8, show_default=True,
-              help="Samples per pixel per light layer.")
-@click.option("--fov", type=float, default=75.0, show_default=True,
-              help="Horizontal field of view in degrees.")
 @click.option("--fps", type=float, default=30.0, show_default=True, help="Frame rate.")
-@click.option("--variant", default="llvm_ad_mono", show_default=True, help="Mitsuba variant.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 @click.option("--keep-layers", is_flag=True, help="Keep the per-light layer cache OUT/.layers.")
-@click.option("--resume", is_flag=True, help="Continue an interrupted run in OUT.")
-@click.option("--overwrite", is_flag=True, help="Replace existing sequences in OUT.")
+@_render_options(size="752x480", spp=8, variant="llvm_ad_mono")
 def sequences(out: str, conditions: str, frames: int, size: tuple[int, int], spp: int,
               fov: float, fps: float, variant: str, seed: int, keep_layers: bool, resume: bool,
               overwrite: bool) -> None:
