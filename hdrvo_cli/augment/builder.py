@@ -79,6 +79,10 @@ def _gray(image: np.ndarray) -> np.ndarray:
     return to_gray(image) if image.ndim == 3 else image
 
 
+def _rgb(image: np.ndarray) -> np.ndarray:
+    return np.repeat(image[:, :, None], 3, axis=2) if image.ndim == 2 else image
+
+
 def best_variant(images: dict[str, np.ndarray]) -> dict:
     """The reference y*: the variant with the highest gradient information.
 
@@ -114,7 +118,7 @@ class _SceneWriter:
         for set_name in self.sets:
             (out / set_name / scene.scene).mkdir(parents=True, exist_ok=True)
 
-    def _load(self, pose: int) -> dict[str, dict[str, np.ndarray]]:
+    def load(self, pose: int) -> dict[str, dict[str, np.ndarray]]:
         """set -> illumination -> image of ``pose`` prepared for that set."""
         raw = {}
         for name, path in self.scene.poses[pose].items():
@@ -223,10 +227,6 @@ class _SceneWriter:
             self._line("recurrent", set_name, i - 1, j, cond, files, frames)
 
 
-def _rgb(image: np.ndarray) -> np.ndarray:
-    return np.repeat(image[:, :, None], 3, axis=2) if image.ndim == 2 else image
-
-
 def _read_manifest(path: Path) -> list[dict]:
     """Lines of an existing manifest; a torn last line (interrupted append) is dropped."""
     if not path.exists():
@@ -284,7 +284,7 @@ def build_training_set(
             writer = _SceneWriter(out, scene, counts, seed, split or scene.split, written)
             previous = None
             for i in range(len(scene.poses)):
-                images = writer._load(i)
+                images = writer.load(i)
                 writer.pose(i, images, previous)
                 previous = images
                 bar.advance(task)

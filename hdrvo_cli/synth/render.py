@@ -49,7 +49,8 @@ class LayerRenderer:
     """Renders per-light layers of one scene spec (see ``scene.random_scene``).
 
     Layers are ``(H, W, 3)`` float32 (rgb variants) or ``(H, W)`` (mono variants), linear
-    radiance in the scene's units, >= 0.
+    radiance in the scene's units, >= 0. ``sampler`` is a Mitsuba sampler plugin
+    ("independent", or "multijitter" for less noise at low spp).
     """
 
     def __init__(

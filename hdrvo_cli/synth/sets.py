@@ -2,9 +2,9 @@
 
 Output (the generic layout ``hdrvo augment`` reads), per scene::
 
-    OUT/scene_0000/illum_00/frame_000000.png   8-bit RGB, one folder per lighting setup
-    OUT/scene_0000/illum_01/frame_000000.png   ... identically named frames along a path
-    OUT/scene_0000/synth.json                  scene spec, poses, setups, camera per frame
+    OUT/train_00000/illum_00/frame_000000.png  8-bit RGB, one folder per lighting setup
+    OUT/train_00000/illum_01/frame_000000.png  ... identically named frames along a path
+    OUT/train_00000/synth.json                 scene spec, poses, setups, camera per frame
 
 Each setup is a weighted sum of the per-light layers plus its own camera (response, noise,
 vignetting) with either auto-exposure (with lag) or a fixed, deliberately wrong exposure.
