@@ -176,8 +176,11 @@ def test_cli_all_stages_with_init(tiny_data, tmp_path):
     assert [line.split(":")[0] for line in second.stdout.splitlines()] == [
         "pretrain", "invariance", "recurrent"]
     _, card = load_network(tmp_path / "lstm" / "small-lstm.pt")
-    assert [s["stage"] for s in card["stages"]] == ["pretrain", "invariance", "recurrent"]
-    assert card["stages"][0]["init"]["from"].endswith("small-cnn.pt")
+    # the card's history starts with the small-cnn stage behind --init
+    assert [(s["model"], s["stage"]) for s in card["stages"]] == [
+        ("small-cnn", "pretrain"), ("small-lstm", "pretrain"), ("small-lstm", "invariance"),
+        ("small-lstm", "recurrent")]
+    assert card["stages"][1]["init"]["from"].endswith("small-cnn.pt")
     bad = runner.invoke(main, ["train", str(tiny_data), "-m", "small-cnn", "--stage",
                                "recurrent", "-o", str(tmp_path / "x")])
     assert bad.exit_code == 2 and "recurrent network" in bad.output

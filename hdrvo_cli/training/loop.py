@@ -32,6 +32,7 @@ import csv
 import io
 import json
 import os
+import platform
 import random
 import shutil
 import time
@@ -375,8 +376,14 @@ def _load_init(init: Path | None) -> dict | None:
         return None
     from ..nets.weights import load_network
 
-    model, _ = load_network(str(init))
-    return {"state": model.state_dict(), "source": str(init)}
+    model, card = load_network(str(init))
+    return {"state": model.state_dict(), "source": str(init), "stages": card.get("stages", [])}
+
+
+def _hardware(device: torch.device) -> str:
+    if device.type == "cuda":
+        return torch.cuda.get_device_name(device)
+    return f"{platform.machine()} CPU ({os.cpu_count()} cores visible)"
 
 
 def train(data: Path, out: Path, model: str, stages: Sequence[str], *,
@@ -407,8 +414,9 @@ def train(data: Path, out: Path, model: str, stages: Sequence[str], *,
     rank, world = _distributed(torch_device)
     out = Path(out)
     results: list[StageResult] = []
-    done: list[dict] = []
     start = _load_init(init)
+    # the card's history: the stages behind the --init weights, then this call's
+    done: list[dict] = list(start["stages"]) if start else []
     for stage_name, stage_epochs in zip(stages, epochs, strict=True):
         folder = out / stage_name
         if (folder / CHECKPOINT).exists() and not resume:
@@ -425,12 +433,13 @@ def train(data: Path, out: Path, model: str, stages: Sequence[str], *,
         if resume and (folder / CHECKPOINT).exists():
             stage.load_checkpoint()
         stage.fit(show_progress)
-        summary = {"stage": stage_name, "kind": STAGE_KIND[stage_name], "epochs": stage.epoch,
+        summary = {"model": model, "stage": stage_name, "kind": STAGE_KIND[stage_name],
+                   "data": str(manifest_path(data)), "epochs": stage.epoch,
                    "steps": stage.step, "batch_size": options.batch_size, "lr": options.lr,
                    "world_size": world, "crop": list(options.crop) if options.crop else None,
                    "train_samples": len(stage.train_set), "seconds": round(stage.seconds, 1),
                    "init": stage.init_info, "device": str(torch_device),
-                   "threads": torch.get_num_threads()}
+                   "hardware": _hardware(torch_device), "threads": torch.get_num_threads()}
         done.append(summary)
         weights = folder / f"{model}.pt"
         if rank == 0:
@@ -441,7 +450,7 @@ def train(data: Path, out: Path, model: str, stages: Sequence[str], *,
                                    len(stage.train_set), len(stage.val_set), stage.val_scenes,
                                    stage.history[-1]))
         start = {"state": {k: v.detach().clone() for k, v in stage.net.state_dict().items()},
-                 "source": f"{stage_name} stage ({weights.name})"}
+                 "source": f"{stage_name} stage ({weights.name})", "stages": []}
     if world > 1:
         dist.barrier()
     return results
