@@ -69,13 +69,16 @@ def main(argv: list[str] | None = None) -> int:
                         help="output of `hdrvo synth sequences` (CONDITION/images/ folders)")
     parser.add_argument("--heldout", type=Path,
                         help="an `hdrvo augment` set: score its held-out scenes")
+    parser.add_argument("--unseen-by", type=Path,
+                        help="with --heldout: score only scenes absent from this manifest "
+                             "(the one the networks were trained on)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
     args = parser.parse_args(argv)
 
     view_sets = _test_sequence_sets(args.testseq, args.frames) if args.testseq else []
     if args.heldout:
-        view_sets.append(heldout_views(args.heldout))
+        view_sets.append(heldout_views(args.heldout, unseen_by=args.unseen_by))
     view_sets.append(euroc_views(args.data / "euroc_v1_01_micro", frames=args.frames))
     view_sets.append(exposure_stack_views(args.data / "memorial_exposures"))
     enhancers = _available(args.enhancers.split(","))

@@ -109,9 +109,11 @@ def sequence_views(name: str, folders: dict[str, Path], frames: int | None = 40)
 
 
 def heldout_views(data: Path, set_name: str = "small", val_fraction: float = 0.1,
-                  seed: int = 0, limit: int = 48) -> ViewSet:
+                  seed: int = 0, limit: int = 48, unseen_by: Path | None = None) -> ViewSet:
     """Held-out samples of an ``hdrvo augment`` set: its ``test`` split if it has one, else
-    the scenes ``hdrvo train`` holds out for validation (same ``val_fraction`` and ``seed``).
+    the scenes ``hdrvo train`` holds out for validation (same ``val_fraction`` and ``seed``),
+    or, with ``unseen_by`` (a manifest the networks were trained on), the scenes of ``data``
+    that manifest does not have at all.
 
     Each triplet's two illuminations form a same-pose group (invariance); each recurrent
     pair is a 2-frame view (temporal); at most ``limit`` of each, evenly spread.
@@ -121,7 +123,10 @@ def heldout_views(data: Path, set_name: str = "small", val_fraction: float = 0.1
     records = [r for r in read_manifest(data)
                if r.set == set_name and r.kind in ("triplet", "recurrent")]
     held = [r for r in records if r.split == "test"]
-    if not held:
+    if unseen_by is not None:
+        seen = {r.scene for r in read_manifest(unseen_by)}
+        held = [r for r in records if r.scene not in seen]
+    elif not held:
         held = split_scenes([r for r in records if r.split == "train"], val_fraction, seed)[1]
 
     def spread(kind: str) -> list:
