@@ -82,24 +82,39 @@ def test_reference_is_the_maximum_gradient_variant(tmp_path):
     build_training_set(src, out, counts={("pair", "small"): 12}, seed=0)
     entries = _manifest(out)
     ref = to_float(cv2.imread(str(out / entries[0]["files"]["reference"]), 0))
-    g_ref = gradient_information(ref)
-    for e in entries:  # every input has less gradient information than the reference
-        image = to_float(cv2.imread(str(out / e["files"]["input"]), 0))
-        assert gradient_information(image) <= g_ref * 1.001
-    # and it is the best of all candidates, recomputed independently
+
+    def score(image):  # the documented rule, recomputed independently
+        g = gradient_information(cv2.GaussianBlur(image, (5, 5), 1.0))
+        clipped = np.mean((image <= 1 / 255) | (image >= 254 / 255))
+        return (clipped <= 0.05, g)
+
     scene = find_scenes(src)[0]
     candidates = {}
     for name, path in scene.poses[0].items():
         gray = to_gray(to_float(cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)))
         candidates[name] = cv2.resize(gray, (160, 120), interpolation=cv2.INTER_AREA)
-    g_best = max(gradient_information(apply_condition(im, g, c))
-                 for im in candidates.values() for g, c in [(1.0, 1.0), *CONDITIONS])
+    best = max(score(apply_condition(im, g, c))
+               for im in candidates.values() for g, c in [(1.0, 1.0), *CONDITIONS])
     assert entries[0]["condition"]["reference"]["gradient_information"] == pytest.approx(
-        g_best, rel=1e-6)
-    assert g_ref == pytest.approx(g_best, rel=0.02)  # after 8-bit rounding
-    picked = best_variant({"flat": np.full((8, 8), 0.5, np.float32), "edge": np.tile(
-        np.r_[np.zeros(4), np.ones(4)].astype(np.float32), (8, 1))})
+        best[1], rel=1e-6)
+    assert score(ref)[1] == pytest.approx(best[1], rel=0.02)  # after 8-bit rounding
+    for e in entries:  # no unclipped input scores above the reference
+        image = to_float(cv2.imread(str(out / e["files"]["input"]), 0))
+        assert score(image) <= (best[0], best[1] * 1.02)
+    edge = np.tile(np.r_[np.full(4, 0.25), np.full(4, 0.75)].astype(np.float32), (8, 1))
+    picked = best_variant({"flat": np.full((8, 8), 0.5, np.float32), "edge": edge})
     assert picked["illumination"] == "edge"
+
+
+def test_reference_avoids_noise_and_clipping():
+    """A crushed, noisy variant has more raw gradient energy but is not chosen."""
+    rng = np.random.default_rng(0)
+    ramp = np.tile(np.linspace(0.2, 0.8, 64, dtype=np.float32), (48, 1))
+    clean = ramp + 0.15 * (np.indices((48, 64)).sum(0) % 16 < 8)
+    noisy = np.clip(clean * 0.3 + rng.normal(0, 0.08, clean.shape), 0, 1).astype(np.float32)
+    assert gradient_information(noisy) > gradient_information(np.clip(clean, 0, 1))
+    picked = best_variant({"clean": np.clip(clean, 0, 1).astype(np.float32), "noisy": noisy})
+    assert picked["illumination"] == "clean"
 
 
 def test_recurrent_references_share_brightness(tmp_path):

@@ -2,9 +2,10 @@
 
 For each pose every illumination is modified by the 12 camera conditions; the reference y*
 is the variant (any illumination, any condition or the unmodified image) with the highest
-gradient information (``hdrvo_cli.gradients.gradient_information`` on the gray image at the
-set's resolution). Samples per pose are set by ``counts`` {(kind, set): n}; inputs cycle
-through the 12 conditions so that each is equally represented.
+gradient information (``hdrvo_cli.gradients.gradient_information`` on the smoothed gray image
+at the set's resolution, unclipped candidates first: see :func:`best_variant`). Samples per
+pose are set by ``counts`` {(kind, set): n}; inputs cycle through the 12 conditions so that
+each is equally represented.
 
 Files: ``OUT/<set>/<scene>/p<pose>_<role>.png``; manifest lines are appended per scene, so an
 interrupted run resumes at the first scene missing from the manifest.
@@ -83,26 +84,47 @@ def _rgb(image: np.ndarray) -> np.ndarray:
     return np.repeat(image[:, :, None], 3, axis=2) if image.ndim == 2 else image
 
 
+# Sensor noise and clipping both inflate g(y): noise adds gradient energy everywhere, and a
+# contrast stretch that crushes shadows to black or highlights to white makes hard false
+# edges. Candidates are therefore scored on a Gaussian-smoothed copy (5x5, sigma 1), and a
+# candidate with more than MAX_CLIPPED of its pixels at 0 or 1 (in 8-bit terms) is only chosen
+# when every candidate clips that much.
+MAX_CLIPPED = 0.05
+_SMOOTH_SIGMA = 1.0
+
+
+def clipped_fraction(image: np.ndarray) -> float:
+    """Share of pixels of ``(H, W)`` float32 [0, 1] at or below 1/255 or at or above 254/255."""
+    return float(np.mean((image <= 1.0 / 255.0) | (image >= 254.0 / 255.0)))
+
+
 def best_variant(images: dict[str, np.ndarray]) -> dict:
     """The reference y*: the variant with the highest gradient information.
 
     ``images``: illumination -> ``(H, W[, 3])`` float32 [0, 1]. Candidates are every
-    illumination under the identity and the 12 conditions. Returns {"illumination",
-    "gamma", "contrast", "gradient_information", "image"}.
+    illumination under the identity and the 12 conditions; each is scored with
+    ``gradient_information`` of its smoothed gray image, clipped candidates last (see
+    ``MAX_CLIPPED``). Returns {"illumination", "gamma", "contrast", "gradient_information",
+    "clipped", "image"}.
     """
-    best = None
+    best, best_key = None, None
     for name, image in images.items():
         for gamma, contrast in (IDENTITY, *CONDITIONS):
             variant = apply_condition(image, gamma, contrast)
-            g = gradient_information(_gray(variant))
-            if best is None or g > best["gradient_information"]:
+            gray = _gray(variant)
+            g = gradient_information(cv2.GaussianBlur(gray, (5, 5), _SMOOTH_SIGMA))
+            clipped = clipped_fraction(gray)
+            key = (clipped <= MAX_CLIPPED, g)
+            if best_key is None or key > best_key:
+                best_key = key
                 best = {"illumination": name, "gamma": gamma, "contrast": contrast,
-                        "gradient_information": g, "image": variant}
+                        "gradient_information": g, "clipped": clipped, "image": variant}
     return best
 
 
 def _describe(ref: dict) -> dict:
-    return {k: ref[k] for k in ("illumination", "gamma", "contrast", "gradient_information")}
+    return {k: ref[k] for k in ("illumination", "gamma", "contrast", "gradient_information",
+                                "clipped")}
 
 
 class _SceneWriter:
