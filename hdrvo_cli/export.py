@@ -10,7 +10,9 @@ The exported graph has dynamic batch, height and width (the reflect padding to a
   ``(h_1, c_1, ..., h_L, c_L)`` stacked; zeros for the first frame (and after a reset or a
   resolution change), then the previous call's ``state_out``.
 
-The model card (JSON) and this I/O description are embedded: TorchScript ``_extra_files``
+The graph is traced from :func:`hdrvo_cli.nets.fuse.inference_copy` (batch-norm folded,
+sub-pixel upsampling convs) and checked against the unmodified network. The model card
+(JSON) and this I/O description are embedded: TorchScript ``_extra_files``
 ``model_card.json`` and ``io.json``; ONNX ``metadata_props`` ``model_card`` and ``io``.
 """
 
@@ -30,6 +32,7 @@ from torch import nn
 from .errors import HdrvoError
 from .frames.atomic import partial_path
 from .nets.base import MULTIPLE, EnhancementNet
+from .nets.fuse import inference_copy
 from .nets.weights import load_network
 
 FORMATS = ("torchscript", "onnx")
@@ -126,12 +129,13 @@ def exportable(net: EnhancementNet) -> nn.Module:
 
 
 def _trace(net: EnhancementNet) -> tuple[nn.Module, tuple[torch.Tensor, ...]]:
-    return exportable(net), _example(net, TRACE_SIZE, 0)
+    """The fused inference copy of ``net`` with the export signature, and a trace input."""
+    return exportable(inference_copy(net)), _example(net, TRACE_SIZE, 0)
 
 
 def export_torchscript(net: EnhancementNet, path: Path, card: dict) -> None:
-    """Trace ``net`` (eval mode, CPU, fp32), freeze it (weights inlined, batch-norm folded
-    into the convolutions) and save it as TorchScript at ``path``."""
+    """Trace ``net``'s fused copy (eval mode, CPU, fp32), freeze it (weights inlined) and
+    save it as TorchScript at ``path``."""
     wrapper, example = _trace(net)
     extra = {"model_card.json": json.dumps(card), "io.json": json.dumps(io_description(net))}
     with torch.no_grad(), warnings.catch_warnings():
@@ -142,7 +146,7 @@ def export_torchscript(net: EnhancementNet, path: Path, card: dict) -> None:
 
 
 def export_onnx(net: EnhancementNet, path: Path, card: dict) -> None:
-    """Export ``net`` (eval mode, CPU, fp32) as ONNX (opset 17) at ``path``."""
+    """Export ``net``'s fused copy (eval mode, CPU, fp32) as ONNX (opset 17) at ``path``."""
     try:
         import onnx
     except ImportError:

@@ -7,6 +7,7 @@ import functools
 import numpy as np
 import pytest
 import torch
+from torch import nn
 
 from hdrvo_cli.enhancers.registry import create_enhancer
 from hdrvo_cli.errors import HdrvoError
@@ -14,6 +15,7 @@ from hdrvo_cli.nets import NETWORK_NAMES, RECURRENT_NAMES, build_network, run_se
 from hdrvo_cli.nets.base import luma
 from hdrvo_cli.nets.enhancer import network_enhancer
 from hdrvo_cli.nets.ft_cnn import VGG19_CFG, VGG19Encoder
+from hdrvo_cli.nets.fuse import SubPixelUpConv, inference_copy
 
 
 def _build(name: str, seed: int):
@@ -235,3 +237,40 @@ def test_init_vgg19_refuses_wrong_files(tmp_path) -> None:
         build_network("ft-cnn", init_vgg19=str(tmp_path / "other.pth"))
     with pytest.raises(HdrvoError, match="cannot read VGG19"):
         build_network("ft-cnn", init_vgg19=str(tmp_path / "missing.pth"))
+
+
+@pytest.mark.parametrize("name", NETWORK_NAMES)
+def test_inference_copy_computes_the_same(name: str) -> None:
+    """The fused copy (BN folded, sub-pixel upsampling convs) matches the network with
+    non-trivial batch-norm statistics, and leaves the original untouched."""
+    torch.manual_seed(11)
+    net = build_network(name)
+    with torch.no_grad():  # a few training-mode passes give BN real running statistics
+        for _ in range(2):
+            net(torch.rand(2, _channels(name), 48, 64) * 0.5)
+    net.eval()
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    fast = inference_copy(net)
+    x = torch.rand(1, _channels(name), 37, 53)
+    with torch.no_grad():
+        y, state = net(x)
+        y_fast, state_fast = fast(x)
+        torch.testing.assert_close(y_fast, y, atol=1e-5, rtol=1e-5)
+        if state is not None:
+            torch.testing.assert_close(fast(x, state_fast)[0], net(x, state)[0], atol=1e-5,
+                                       rtol=1e-5)
+    assert all(torch.equal(v, net.state_dict()[k]) for k, v in before.items())
+    if name.startswith("small"):
+        kinds = {type(m).__name__ for m in fast.modules()}
+        assert "BatchNorm2d" not in kinds and "Upsample" not in kinds
+        assert "SubPixelUpConv" in kinds
+
+
+@pytest.mark.parametrize(("cin", "cout", "bias", "size"),
+                         [(8, 1, False, (23, 31)), (3, 5, True, (16, 9))])
+def test_subpixel_upconv_is_upsample_then_conv(cin, cout, bias, size) -> None:
+    torch.manual_seed(12)
+    conv = nn.Conv2d(cin, cout, 3, padding=1, bias=bias)
+    x = torch.randn(2, cin, *size)
+    expected = conv(nn.Upsample(scale_factor=2, mode="nearest")(x))
+    torch.testing.assert_close(SubPixelUpConv(conv)(x), expected, atol=1e-5, rtol=1e-5)

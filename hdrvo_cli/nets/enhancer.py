@@ -11,6 +11,7 @@ import torch
 from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
 from .base import EnhancementNet, State
+from .fuse import inference_copy
 from .weights import load_network
 
 PRECISIONS = ("fp32", "bf16", "fp16")
@@ -43,6 +44,7 @@ def autocast_context(device: torch.device, precision: str) -> contextlib.Abstrac
 class NetworkEnhancer(Enhancer):
     """A trained network as a frame-by-frame enhancer.
 
+    Runs :func:`hdrvo_cli.nets.fuse.inference_copy` of ``model``.
     ``__call__(image)``: ``(H, W)`` gray (or ``(H, W, 3)`` RGB, used as such by the RGB
     networks) float32 [0, 1] -> ``(H, W)`` float32 [0, 1]. Recurrent networks carry their
     state from call to call; it restarts from zeros on :meth:`reset` and whenever the frame
@@ -55,8 +57,10 @@ class NetworkEnhancer(Enhancer):
         self.device = resolve_device(device)
         self.precision = precision
         autocast_context(self.device, precision)  # validate now, not at the first frame
-        self.model = model.to(self.device).eval()
-        if self.device.type == "cpu":  # channels_last is 2-4x faster for these convs on CPU
+        # a fused copy (BN folded, sub-pixel upsampling convs): same outputs, faster; the
+        # caller's model is left as it is
+        self.model = inference_copy(model).to(self.device)
+        if self.device.type == "cpu":  # channels_last is 1.5-4x faster for these convs on CPU
             self.model = self.model.to(memory_format=torch.channels_last)
         self.name = model.name
         self.recurrent = model.recurrent
@@ -91,8 +95,8 @@ def network_enhancer(model: str | Path | EnhancementNet, device: str = "cpu",
     """The registry factory: a network name, weights path or in-memory network as an Enhancer.
 
     Names and paths load through :func:`hdrvo_cli.nets.weights.load_network` (a name without
-    trained weights raises :class:`HdrvoError`); an in-memory network is used as is (switched
-    to eval mode, and to channels_last on CPU). ``threads`` sets torch's intra-op threads
+    trained weights raises :class:`HdrvoError`); an in-memory network is copied, not
+    modified. ``threads`` sets torch's intra-op threads
     for the whole process (None: torch's default, one per core); when the VO process shares
     the cores, 1 thread avoids OpenMP stalls (measured in benchmarks/bench_nets.py). Options
     meant for other enhancers are ignored.
