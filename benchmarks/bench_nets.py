@@ -7,10 +7,13 @@ time (recurrent state carried, batch 1) and reports the median and best ms/frame
 frame shows what the hardware does when no other process takes the cores) and memory:
 
 - ``eager``: PyTorch eager, fp32, contiguous (NCHW) tensors;
-- ``eager-cl``: eager fp32 with channels_last tensors (what ``hdrvo enhance`` uses on CPU);
-- ``eager-cl-bf16``: channels_last under ``torch.autocast(cpu, bfloat16)`` (AMX if present);
-- ``ts-frozen``: the export graph traced, ``torch.jit.freeze``d (BN folded), channels_last;
-- ``ort``: the ONNX export in ONNX Runtime (CPU provider, all graph optimizations).
+- ``eager-cl``: eager fp32 with channels_last tensors;
+- ``fused-cl``: eager fp32, channels_last, on :func:`hdrvo_cli.nets.fuse.inference_copy`
+  (BN folded, sub-pixel upsampling convs) -- what ``hdrvo enhance`` runs on a CPU;
+- ``fused-cl-bf16``: the same under ``torch.autocast(cpu, bfloat16)`` (AMX where present) --
+  ``hdrvo enhance --precision bf16``;
+- ``ts-frozen``: the TorchScript export graph (fused, traced, frozen), channels_last;
+- ``ort``: the ONNX export (fused) in ONNX Runtime (CPU provider, all graph optimizations).
 
 Memory: ``peak`` is the process's peak resident set while streaming (VmHWM after resetting
 it through /proc/self/clear_refs once the path is prepared: weights + runtime + activations);
@@ -39,7 +42,7 @@ from pathlib import Path
 
 NETS = ("small-cnn", "small-lstm", "ft-cnn", "ft-lstm")
 SIZES = ("160x120", "256x160", "752x480")
-PATHS = ("eager", "eager-cl", "eager-cl-bf16", "ts-frozen", "ort")
+PATHS = ("eager", "eager-cl", "fused-cl", "fused-cl-bf16", "ts-frozen", "ort")
 TARGET_MS = 30.0  # the budget for small-cnn at 752x480 on this 2-core CPU
 # Gomez-Ojeda et al. 2018, Table III (GTX Titan GPU): (ms, MiB); the paper's sizes are
 # 256x180 and 756x480, matched here to 256x160 and 752x480
@@ -72,6 +75,7 @@ def _prepare(name: str, path: str, height: int, width: int, threads: int):
 
     from hdrvo_cli.export import export_onnx, exportable, initial_state
     from hdrvo_cli.nets import build_network
+    from hdrvo_cli.nets.fuse import inference_copy
 
     if threads:
         torch.set_num_threads(threads)
@@ -80,7 +84,9 @@ def _prepare(name: str, path: str, height: int, width: int, threads: int):
     channels = 3 if net.input_mode == "rgb" else 1
     x = torch.rand(1, channels, height, width)
     state = initial_state(net, 1, height, width) if net.recurrent else None
-    if path.startswith("eager"):
+    if path.startswith(("eager", "fused")):
+        if path.startswith("fused"):
+            net = inference_copy(net)
         if path != "eager":
             net = net.to(memory_format=torch.channels_last)
             x = x.contiguous(memory_format=torch.channels_last)
@@ -91,7 +97,7 @@ def _prepare(name: str, path: str, height: int, width: int, threads: int):
             with torch.inference_mode(), torch.autocast("cpu", torch.bfloat16, enabled=amp):
                 carried["state"] = net(x, carried["state"])[1]
         return run
-    wrapper = exportable(net)
+    wrapper = exportable(inference_copy(net))
     inputs = (x,) if state is None else (x, state)
     if path == "ts-frozen":
         wrapper = wrapper.to(memory_format=torch.channels_last)
