@@ -142,6 +142,24 @@ def init_from_scratch(net: nn.Module) -> None:
                 nn.init.zeros_(module.bias)
 
 
+# fusion = sigmoid(w_gray * gray + w_dec * decoded + b): start as a mild S-curve of the input
+# (output in [0.12, 0.88]) with a small decoder share, so detail passes through from step 0
+FUSION_INIT = {"gray": 4.0, "decoded": 0.1, "bias": -2.0}
+
+
+def init_fusion_passthrough(net: nn.Module) -> None:
+    """Start the 1x1 fusion so the output follows the gray input (see FUSION_INIT).
+
+    With a random fusion the short schedules this project can afford on a CPU end with the
+    decoder's blurred output dominating; starting from the input keeps its detail and lets
+    the decoder learn the local brightness and contrast correction.
+    """
+    conv = net.fusion.conv
+    with torch.no_grad():
+        conv.weight.copy_(torch.tensor([[[[FUSION_INIT["gray"]]], [[FUSION_INIT["decoded"]]]]]))
+        conv.bias.fill_(FUSION_INIT["bias"])
+
+
 def _atomic_write(path: Path, write) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     write(tmp)
@@ -245,9 +263,13 @@ class _Stage:
         torch.manual_seed(opts.seed)
         self.net = build_network(model_name, **opts.network).to(device)
         self.init_info = None
-        if init is None and "init_vgg19" not in opts.network and model_name.startswith("ft-"):
-            init_from_scratch(self.net)
-            self.init_info = {"from": "scratch (Kaiming-normal fan-out convs)"}
+        if init is None:
+            how = "scratch"
+            if "init_vgg19" not in opts.network and model_name.startswith("ft-"):
+                init_from_scratch(self.net)
+                how += ", Kaiming-normal fan-out convs"
+            init_fusion_passthrough(self.net)
+            self.init_info = {"from": f"{how}, fusion {FUSION_INIT}"}
         if init is not None:
             copied, fresh = transfer_weights(init["state"], self.net)
             self.init_info = {"from": init["source"], "tensors_copied": copied,
