@@ -5,7 +5,8 @@ For every sequence (optionally also with photometric degradations, see
 
 1. the sequence is enhanced into ``OUT/enhanced/<seq>/<method>/`` (cached: a later run with
    the same source and method reuses it; degraded inputs are cached in ``OUT/inputs/``);
-2. front-end metrics are measured on the enhanced frames (:mod:`hdrvo_cli.vo.frontend`);
+2. front-end metrics are measured on the enhanced frames (:mod:`hdrvo_cli.vo.frontend`;
+   cached in ``<method>.frontend.json`` next to them);
 3. with ``vo_cmd``, the external VO runs ``trials`` times per method (``jobs`` at once) on a
    prepared copy in ``OUT/vo/<seq>/<method>/`` and, with ground truth, its trajectory is
    scored: ATE RMSE after Sim(3) alignment in % of the ground-truth path length, and the
@@ -44,8 +45,8 @@ from .imageconv import to_uint
 from .lineplot import COLORS, line_plot
 from .progress import progress_bar
 from .vo.ate import ate, tracked_fraction
-from .vo.calib import Intrinsics, sequence_intrinsics
-from .vo.frontend import MIN_INLIERS, frontend_metrics
+from .vo.calib import Intrinsics, find_calibration, sequence_intrinsics
+from .vo.frontend import MAX_CORNERS, MIN_INLIERS, RATIO, frontend_metrics
 from .vo.plots import trajectory_plot
 from .vo.runner import VoInput, VoJob, VoRun, check_template, run_jobs, write_vo_input
 from .vo.trajectory import find_ground_truth, read_trajectory
@@ -224,16 +225,17 @@ class _Cache:
         atomic_write(self.marker, (json.dumps(self.recipe, indent=2) + "\n").encode())
 
 
-def _degraded_input(spec: SequenceSpec, out: Path, seed: int) -> Path:
-    """The sequence to enhance: the recorded one, or its degraded copy in OUT/inputs/."""
+def _degraded_input(spec: SequenceSpec, out: Path, seed: int) -> tuple[Path, dict[str, Any]]:
+    """The sequence to enhance and its recipe: the recorded one, or its degraded copy in
+    OUT/inputs/."""
+    recipe: dict[str, Any] = {"source": str(spec.origin.resolve())}
     if spec.degradation is None:
-        return spec.origin
+        return spec.origin, recipe
+    recipe.update(degradation=spec.degradation, seed=seed)
     dst = out / "inputs" / spec.name
-    cache = _Cache(
-        dst, {"source": str(spec.origin.resolve()), "degradation": spec.degradation, "seed": seed}
-    )
+    cache = _Cache(dst, recipe)
     if cache.valid():
-        return dst
+        return dst, recipe
     cache.marker.unlink(missing_ok=True)
     dst.parent.mkdir(parents=True, exist_ok=True)
     with open_source(spec.origin) as source:
@@ -245,7 +247,7 @@ def _degraded_input(spec: SequenceSpec, out: Path, seed: int) -> Path:
                     sink.write(frame)
                     bar.advance(task)
     cache.done()
-    return dst
+    return dst, recipe
 
 
 def _model_id(model: str) -> str:
@@ -257,24 +259,20 @@ def _model_id(model: str) -> str:
 
 
 def _enhanced(
-    source: Path,
-    spec: SequenceSpec,
-    method: str,
-    enhancer: Enhancer,
-    out: Path,
-    options: dict[str, Any],
-) -> Path:
+    source: Path, spec: SequenceSpec, method: str, enhancer: Enhancer, out: Path, recipe: dict
+) -> _Cache:
+    """Enhanced frames in OUT/enhanced/<seq>/<method>/, made unless a cache matches."""
     dst = out / "enhanced" / spec.name / method
-    cache = _Cache(dst, {"source": str(source.resolve()), "method": method, "options": options})
+    cache = _Cache(dst, recipe)
     if cache.valid():
         log.info("reusing %s", dst)
-        return dst
+        return cache
     cache.marker.unlink(missing_ok=True)
     dst.parent.mkdir(parents=True, exist_ok=True)
     log.info("enhancing %s with %s", spec.name, method)
     enhance_sequence(source, dst, enhancer, overwrite=True)
     cache.done()
-    return dst
+    return cache
 
 
 def _peek(frames: Iterator[Frame], folder: Path) -> tuple[Frame, Iterator[Frame]]:
@@ -295,7 +293,23 @@ def _intrinsics(spec: SequenceSpec, frame: Frame) -> Intrinsics:
     return sequence_intrinsics(spec.origin, w, h)
 
 
-def _frontend(folder: Path, spec: SequenceSpec, label: str) -> tuple[dict[str, float], list[int]]:
+def _frontend(enhanced: _Cache, spec: SequenceSpec, label: str) -> tuple[dict, list[int]]:
+    """Front-end summary and per-frame inliers, cached next to the enhanced frames."""
+    folder = enhanced.folder
+    calib = find_calibration(spec.origin)
+    recipe = {
+        "enhanced": enhanced.recipe,
+        "calibration": None if calib is None else str(calib.resolve()),
+        "settings": [MIN_INLIERS, RATIO, MAX_CORNERS],
+    }
+    cached = folder.parent / f"{folder.name}.frontend.json"
+    if cached.is_file():
+        try:
+            data = json.loads(cached.read_text())
+        except ValueError:
+            data = {}
+        if data.get("recipe") == recipe:
+            return data["summary"], data["inliers"]
     with open_source(folder) as source, progress_bar(transient=True) as bar:
         task = bar.add_task(f"front-end {label}", total=source.count)
         first, frames = _peek(iter(source), folder)
@@ -306,7 +320,10 @@ def _frontend(folder: Path, spec: SequenceSpec, label: str) -> tuple[dict[str, f
                 bar.advance(task)
 
         metrics = frontend_metrics(images(), _intrinsics(spec, first))
-    return metrics.summary(), metrics.inliers
+    summary, inliers = metrics.summary(), metrics.inliers
+    payload = {"recipe": recipe, "summary": summary, "inliers": inliers}
+    atomic_write(cached, json.dumps(payload).encode())
+    return summary, inliers
 
 
 def _vo_input(folder: Path, spec: SequenceSpec, dst: Path, fps: float) -> VoInput:
@@ -511,11 +528,13 @@ def evaluate(
     cells: dict[tuple[str, str], Cell] = {}
     queued: list[tuple[Cell, SequenceSpec, VoInput, list[VoJob]]] = []
     for spec in specs:
-        source = _degraded_input(spec, out, seed)
+        source, source_recipe = _degraded_input(spec, out, seed)
         for method, model in models.items():
-            recipe = {"model": _model_id(model), **enhancer_options(model, device=device)}
-            folder = _enhanced(source, spec, method, enhancers[method], out, recipe)
-            summary, inliers = _frontend(folder, spec, f"{spec.name} / {method}")
+            options = enhancer_options(model, device=device)
+            recipe = {"input": source_recipe, "model": _model_id(model), "options": options}
+            enhanced = _enhanced(source, spec, method, enhancers[method], out, recipe)
+            folder = enhanced.folder
+            summary, inliers = _frontend(enhanced, spec, f"{spec.name} / {method}")
             cell = cells[spec.name, method] = Cell(spec.name, method, summary, inliers)
             if vo_cmd is None:
                 continue

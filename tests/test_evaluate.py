@@ -94,6 +94,10 @@ def test_rerun_reuses_the_enhanced_cache_and_refuses_to_overwrite(tiny_slider, t
     evaluate([tiny_slider / "images"], out, methods=["none", "clahe"], degradations=["dark"])
     enhanced = out / "enhanced" / "slider_tiny+dark" / "clahe"
     stamp = {p.name: p.stat().st_mtime_ns for p in enhanced.iterdir()}
+    frontend = enhanced.with_name("clahe.frontend.json")
+    cached = json.loads(frontend.read_text())
+    cached["summary"]["keypoints"] = -1.0  # proves the rerun reads the cache
+    frontend.write_text(json.dumps(cached))
     with pytest.raises(HdrvoError, match="--overwrite"):
         evaluate([tiny_slider / "images"], out, methods=["none", "clahe"], degradations=["dark"])
     report = evaluate(
@@ -101,6 +105,7 @@ def test_rerun_reuses_the_enhanced_cache_and_refuses_to_overwrite(tiny_slider, t
         overwrite=True,
     )  # fmt: skip
     assert {p.name: p.stat().st_mtime_ns for p in enhanced.iterdir()} == stamp
+    assert report.cells["slider_tiny+dark", "clahe"].frontend["keypoints"] == -1.0
     assert report.sequences == ["slider_tiny", "slider_tiny+dark"]
     assert report.metrics() == ["tracked_share", "inliers"]
     assert sorted(p.name for p in out.glob("table_*.csv")) == [
@@ -109,7 +114,7 @@ def test_rerun_reuses_the_enhanced_cache_and_refuses_to_overwrite(tiny_slider, t
     dark = report.cells["slider_tiny+dark", "none"].frontend
     recorded = report.cells["slider_tiny", "none"].frontend
     assert dark["keypoints"] < recorded["keypoints"]  # the degradation was applied
-    assert report.cells["slider_tiny+dark", "clahe"].frontend["keypoints"] > dark["keypoints"]
+    assert report.cells["slider_tiny", "clahe"].frontend["keypoints"] > recorded["keypoints"]
 
 
 def test_bad_requests_fail_before_any_work(tiny_slider, tmp_path):
@@ -162,4 +167,4 @@ def test_a_weights_file_is_a_method_labelled_by_its_stem(tiny_slider, tmp_path):
     enhanced = tmp_path / "eval" / "enhanced" / "slider_tiny" / "my-net"
     assert len(list(enhanced.glob("*.png"))) == 14
     recipe = json.loads(enhanced.with_suffix(".json").read_text())
-    assert recipe["options"]["model"].startswith(str(weights.resolve()))
+    assert recipe["model"].startswith(str(weights.resolve()))
