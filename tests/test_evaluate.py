@@ -115,6 +115,9 @@ def test_rerun_reuses_the_enhanced_cache_and_refuses_to_overwrite(tiny_slider, t
     recorded = report.cells["slider_tiny", "none"].frontend
     assert dark["keypoints"] < recorded["keypoints"]  # the degradation was applied
     assert report.cells["slider_tiny", "clahe"].frontend["keypoints"] > recorded["keypoints"]
+    evaluate([tiny_slider / "images"], out, methods=["clahe"], degradations=["dark"], seed=1,
+             overwrite=True)  # fmt: skip
+    assert {p.name: p.stat().st_mtime_ns for p in enhanced.iterdir()} != stamp  # new noise
 
 
 def test_bad_requests_fail_before_any_work(tiny_slider, tmp_path):
