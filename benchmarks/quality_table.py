@@ -46,7 +46,7 @@ def _available(names: list[str]) -> list[str]:
     return kept
 
 
-def _test_sequence_sets(root: Path, frames: int) -> list:
+def _test_sequence_sets(root: Path, frames: int, scale: float) -> list:
     """``hdrvo synth sequences`` output: the main-room conditions share one path (frame i is
     one pose in all of them: invariance across conditions); ``low-texture`` is another room."""
     folders = {p.name: p / "images" for p in sorted(root.iterdir()) if (p / "images").is_dir()}
@@ -54,8 +54,10 @@ def _test_sequence_sets(root: Path, frames: int) -> list:
         raise HdrvoError(f"no test sequences (CONDITION/images/) in {root}")
     other = {k: v for k, v in folders.items() if k == "low-texture"}
     main_room = {k: v for k, v in folders.items() if k not in other}
-    sets = [sequence_views("synthetic test sequences", main_room, frames)] if main_room else []
-    return sets + [sequence_views(f"synthetic {k}", {k: v}, frames) for k, v in other.items()]
+    sets = [sequence_views("synthetic test sequences", main_room, frames, scale)] \
+        if main_room else []
+    return sets + [sequence_views(f"synthetic {k}", {k: v}, frames, scale)
+                   for k, v in other.items()]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,15 +74,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--unseen-by", type=Path,
                         help="with --heldout: score only scenes absent from this manifest "
                              "(the one the networks were trained on)")
+    parser.add_argument("--scale", type=float, default=1.0,
+                        help="resize EuRoC, exposure-stack and test-sequence frames first")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
     args = parser.parse_args(argv)
 
-    view_sets = _test_sequence_sets(args.testseq, args.frames) if args.testseq else []
+    view_sets = _test_sequence_sets(args.testseq, args.frames, args.scale) if args.testseq else []
     if args.heldout:
         view_sets.append(heldout_views(args.heldout, unseen_by=args.unseen_by))
-    view_sets.append(euroc_views(args.data / "euroc_v1_01_micro", frames=args.frames))
-    view_sets.append(exposure_stack_views(args.data / "memorial_exposures"))
+    view_sets.append(euroc_views(args.data / "euroc_v1_01_micro", frames=args.frames,
+                                 scale=args.scale))
+    view_sets.append(exposure_stack_views(args.data / "memorial_exposures", scale=args.scale))
     enhancers = _available(args.enhancers.split(","))
     with progress_bar() as bar:
         results = quality_table(enhancers, view_sets, device=args.device, progress=bar)

@@ -27,6 +27,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from .degrade import DEGRADATIONS, degrade_image
@@ -67,10 +68,13 @@ class Quality:
     frames: int
 
 
-def _read_gray(path: Path, limit: int | None) -> list[np.ndarray]:
+def _read_gray(path: Path, limit: int | None, scale: float = 1.0) -> list[np.ndarray]:
     frames = []
     for frame in open_source(path):
-        frames.append(to_gray(frame.image))
+        gray = to_gray(frame.image)
+        if scale != 1.0:
+            gray = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        frames.append(gray)
         if limit is not None and len(frames) >= limit:
             break
     if not frames:
@@ -79,9 +83,12 @@ def _read_gray(path: Path, limit: int | None) -> list[np.ndarray]:
 
 
 def euroc_views(path: Path, frames: int | None = 40, seed: int = 0,
-                degradations: Sequence[str] = tuple(DEGRADATIONS)) -> ViewSet:
-    """EuRoC (or any frame source) ``path``: the original and each degradation as views."""
-    original = _read_gray(Path(path), frames)
+                degradations: Sequence[str] = tuple(DEGRADATIONS), scale: float = 1.0) -> ViewSet:
+    """EuRoC (or any frame source) ``path``: the original and each degradation as views.
+
+    ``scale`` resizes the frames first (INTER_AREA), e.g. 0.5 to make slow networks fit.
+    """
+    original = _read_gray(Path(path), frames, scale)
     views = {"original": original}
     for name in degradations:
         views[name] = [degrade_image(image, name, index=i, count=len(original), seed=seed)
@@ -90,18 +97,19 @@ def euroc_views(path: Path, frames: int | None = 40, seed: int = 0,
     return ViewSet("euroc-degraded", views, groups)
 
 
-def exposure_stack_views(path: Path) -> ViewSet:
+def exposure_stack_views(path: Path, scale: float = 1.0) -> ViewSet:
     """An exposure stack folder (frames of one pose, longest exposure first)."""
-    stack = _read_gray(Path(path), None)
+    stack = _read_gray(Path(path), None, scale)
     return ViewSet("exposure-stack", {"stack": stack}, [[("stack", i) for i in range(len(stack))]])
 
 
-def sequence_views(name: str, folders: dict[str, Path], frames: int | None = 40) -> ViewSet:
+def sequence_views(name: str, folders: dict[str, Path], frames: int | None = 40,
+                   scale: float = 1.0) -> ViewSet:
     """Sequences of the same poses under different conditions (one frame source each).
 
     Frame i of every sequence is taken as one pose; sequences are cut to the shortest.
     """
-    views = {key: _read_gray(Path(p), frames) for key, p in folders.items()}
+    views = {key: _read_gray(Path(p), frames, scale) for key, p in folders.items()}
     count = min(len(v) for v in views.values())
     views = {key: v[:count] for key, v in views.items()}
     groups = [[(key, i) for key in views] for i in range(count)] if len(views) > 1 else []
