@@ -75,12 +75,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --heldout: score only scenes absent from this manifest "
                              "(the one the networks were trained on)")
     parser.add_argument("--scale", type=float, default=1.0,
-                        help="resize EuRoC, exposure-stack and test-sequence frames first")
+                        help="resize the real frames (EuRoC, exposure stack) first")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
     args = parser.parse_args(argv)
 
-    view_sets = _test_sequence_sets(args.testseq, args.frames, args.scale) if args.testseq else []
+    view_sets = _test_sequence_sets(args.testseq, args.frames, 1.0) if args.testseq else []
     if args.heldout:
         view_sets.append(heldout_views(args.heldout, unseen_by=args.unseen_by))
     view_sets.append(euroc_views(args.data / "euroc_v1_01_micro", frames=args.frames,
