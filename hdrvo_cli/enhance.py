@@ -25,14 +25,16 @@ def enhancer_options(
     tiles: int = 8,
     device: str = "auto",
     precision: str = "fp32",
+    threads: int | None = None,
 ) -> dict:
     """The options that apply to ``model``: CLAHE's clip limit and tiles for ``clahe``,
-    nothing for the other classical enhancers, device and precision for networks."""
+    nothing for the other classical enhancers, device, precision and CPU threads for
+    networks."""
     if model == "clahe":
         return {"clip_limit": clip_limit, "tiles": tiles}
     if model in CLASSICAL:
         return {}
-    return {"device": device, "precision": precision}
+    return {"device": device, "precision": precision, "threads": threads}
 
 
 def enhance_frames(
@@ -128,6 +130,7 @@ def enhance_sequence(
     tiles: int = 8,
     device: str = "auto",
     precision: str = "fp32",
+    threads: int | None = None,
     reset_every: int | None = None,
     format: str | None = None,
     bit_depth: int = 8,
@@ -156,7 +159,8 @@ def enhance_sequence(
         enhancer = model
     else:
         options = enhancer_options(
-            model, clip_limit=clip_limit, tiles=tiles, device=device, precision=precision
+            model, clip_limit=clip_limit, tiles=tiles, device=device, precision=precision,
+            threads=threads,
         )
         enhancer = create_enhancer(model, **options)
     started = time.perf_counter()

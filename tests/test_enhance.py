@@ -43,12 +43,13 @@ class TemporalMean(Enhancer):
 
 
 def test_enhancer_options_route_to_the_right_enhancers():
-    kwargs = dict(clip_limit=2.0, tiles=4, device="cpu", precision="bf16")
+    kwargs = dict(clip_limit=2.0, tiles=4, device="cpu", precision="bf16", threads=1)
     assert enhancer_options("clahe", **kwargs) == {"clip_limit": 2.0, "tiles": 4}
     assert enhancer_options("ghe", **kwargs) == {}
     assert enhancer_options("none", **kwargs) == {}
-    assert enhancer_options("small-lstm", **kwargs) == {"device": "cpu", "precision": "bf16"}
-    assert enhancer_options("models/x.pt", **kwargs) == {"device": "cpu", "precision": "bf16"}
+    net = {"device": "cpu", "precision": "bf16", "threads": 1}
+    assert enhancer_options("small-lstm", **kwargs) == net
+    assert enhancer_options("models/x.pt", **kwargs) == net
 
 
 def _frames(values, shape=(2, 3)):

@@ -75,6 +75,13 @@ def _log_to_stderr() -> logging.Logger:
     help="Network arithmetic.",
 )
 @click.option(
+    "--threads",
+    type=click.IntRange(min=1),
+    default=None,
+    metavar="N",
+    help="CPU threads for networks [default: torch's]; 1 is best beside a VO on 2 cores.",
+)
+@click.option(
     "--format",
     "format_",
     type=click.Choice(FORMATS),
