@@ -71,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="output of `hdrvo synth sequences` (CONDITION/images/ folders)")
     parser.add_argument("--heldout", type=Path,
                         help="an `hdrvo augment` set: score its held-out scenes")
+    parser.add_argument("--heldout-limit", type=int, default=48,
+                        help="at most this many held-out triplets and recurrent pairs each")
     parser.add_argument("--unseen-by", type=Path,
                         help="with --heldout: score only scenes absent from this manifest "
                              "(the one the networks were trained on)")
@@ -82,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
 
     view_sets = _test_sequence_sets(args.testseq, args.frames, 1.0) if args.testseq else []
     if args.heldout:
-        view_sets.append(heldout_views(args.heldout, unseen_by=args.unseen_by))
+        view_sets.append(heldout_views(args.heldout, unseen_by=args.unseen_by,
+                                       limit=args.heldout_limit))
     view_sets.append(euroc_views(args.data / "euroc_v1_01_micro", frames=args.frames,
                                  scale=args.scale))
     view_sets.append(exposure_stack_views(args.data / "memorial_exposures", scale=args.scale))
