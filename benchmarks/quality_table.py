@@ -11,6 +11,7 @@ shipped weights are left out with a note on stderr. Prints; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from hdrvo_cli.progress import progress_bar, stderr_console
 from hdrvo_cli.quality import (
     CLASSICAL,
     NETWORKS,
+    Quality,
     euroc_views,
     exposure_stack_views,
     heldout_views,
@@ -80,7 +82,17 @@ def main(argv: list[str] | None = None) -> int:
                         help="resize the real frames (EuRoC, exposure stack) first")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--json", type=Path, help="also write the results as JSON")
+    parser.add_argument("--merge", type=Path, nargs="+",
+                        help="only render the tables of these --json files (e.g. one run per "
+                             "enhancer group), in the order of --enhancers")
     args = parser.parse_args(argv)
+    if args.merge:
+        order = args.enhancers.split(",")
+        rows = [Quality(**row) for path in args.merge for row in json.loads(path.read_text())]
+        rows = sorted((r for r in rows if r.enhancer in order),
+                      key=lambda r: order.index(r.enhancer))
+        sys.stdout.write(render_markdown(rows))
+        return 0
 
     view_sets = _test_sequence_sets(args.testseq, args.frames, 1.0) if args.testseq else []
     if args.heldout:
