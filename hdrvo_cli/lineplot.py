@@ -68,7 +68,7 @@ def _text_size(text: str) -> tuple[int, int]:
     return width, height + baseline
 
 
-def _put(canvas: np.ndarray, text: str, x: int, y: int) -> None:
+def put_text(canvas: np.ndarray, text: str, x: int, y: int) -> None:
     """Draw ``text`` with its top-left corner at (x, y)."""
     _, height = _text_size(text)
     baseline = cv2.getTextSize(text, _FONT, _SCALE, 1)[1]
@@ -79,7 +79,7 @@ def _put_vertical(canvas: np.ndarray, text: str, x: int, y_center: int) -> None:
     """Draw ``text`` rotated 90 degrees counter-clockwise, left edge at x, centred on y."""
     width, height = _text_size(text)
     patch = np.full((height + 2, width + 2, 3), 255, dtype=np.uint8)
-    _put(patch, text, 1, 1)
+    put_text(patch, text, 1, 1)
     patch = cv2.rotate(patch, cv2.ROTATE_90_COUNTERCLOCKWISE)
     top = max(0, y_center - patch.shape[0] // 2)
     bottom = min(canvas.shape[0], top + patch.shape[0])
@@ -135,12 +135,12 @@ def line_plot(
         cv2.line(canvas, (left, v), (left + plot_w, v), _GRID, 1)
         cv2.line(canvas, (left - 4, v), (left, v), _INK, 1)
         w, h = _text_size(label)
-        _put(canvas, label, left - 8 - w, v - h // 2)
+        put_text(canvas, label, left - 8 - w, v - h // 2)
     for tick, label in zip(x_ticks, x_labels, strict=True):
         u, v = px(tick, y_low)
         cv2.line(canvas, (u, top + plot_h), (u, top + plot_h + 4), _INK, 1)
         w, _ = _text_size(label)
-        _put(canvas, label, u - w // 2, top + plot_h + 8)
+        put_text(canvas, label, u - w // 2, top + plot_h + 8)
     cv2.rectangle(canvas, (left, top), (left + plot_w, top + plot_h), _INK, 1)
 
     drawn = []
@@ -152,20 +152,20 @@ def line_plot(
             cv2.polylines(canvas, [np.array(points, np.int32)], False, color, 2, cv2.LINE_AA)
         drawn.extend(points)
 
-    _put(canvas, xlabel, left + (plot_w - _text_size(xlabel)[0]) // 2, height - text_h - 8)
+    put_text(canvas, xlabel, left + (plot_w - _text_size(xlabel)[0]) // 2, height - text_h - 8)
     if ylabel:
         _put_vertical(canvas, ylabel, 8, top + plot_h // 2)
     if title:
-        _put(canvas, title, left + (plot_w - _text_size(title)[0]) // 2, 10)
+        put_text(canvas, title, left + (plot_w - _text_size(title)[0]) // 2, 10)
     right, legend_top = _free_corner(
         list(arrays), (left + 8, top + 8, left + plot_w - 8, top + plot_h - 8), drawn
     )
-    _legend(canvas, list(arrays), right, legend_top)
+    draw_legend(canvas, list(arrays), right, legend_top)
     return canvas.astype(np.float32) / np.float32(255.0)
 
 
 def _legend_size(names: Sequence[str]) -> tuple[int, int]:
-    """Width and height of the box :func:`_legend` draws for ``names``."""
+    """Width and height of the box :func:`draw_legend` draws for ``names``."""
     row = _text_size("0")[1] + 6
     return 8 + 24 + 6 + max(_text_size(n)[0] for n in names) + 8, 6 + row * len(names)
 
@@ -188,7 +188,7 @@ def _free_corner(
     return min([(right, top) for top in tops for right in (x1, x0 + box_w)], key=hidden)
 
 
-def _legend(
+def draw_legend(
     canvas: np.ndarray, names: list[str], right: int, top: int, colors: Sequence = COLORS
 ) -> None:
     """A boxed legend with its top-right corner at (right, top), one ``colors`` entry per name."""
@@ -201,4 +201,4 @@ def _legend(
     for i, (name, color) in enumerate(zip(names, colors, strict=False)):
         y = top + 6 + i * row
         cv2.line(canvas, (x0 + 8, y + text_h // 2), (x0 + 32, y + text_h // 2), color, 2)
-        _put(canvas, name, x0 + 38, y)
+        put_text(canvas, name, x0 + 38, y)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -46,3 +48,22 @@ def progress_bar(unit: str = "fps", transient: bool = False) -> Progress:
         console=stderr_console,
         transient=transient,
     )
+
+
+class _ConsoleHandler(logging.Handler):
+    """Log records as ``hdrvo: message`` lines on stderr, above any live progress bar."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        prefix = "hdrvo: warning: " if record.levelno >= logging.WARNING else "hdrvo: "
+        stderr_console.print(
+            prefix + record.getMessage(), markup=False, highlight=False, soft_wrap=True
+        )
+
+
+def log_to_stderr() -> logging.Logger:
+    """The ``hdrvo`` logger, printing INFO and above to stderr (installed once)."""
+    logger = logging.getLogger("hdrvo")
+    if not any(isinstance(h, _ConsoleHandler) for h in logger.handlers):
+        logger.addHandler(_ConsoleHandler())
+    logger.setLevel(logging.INFO)
+    return logger

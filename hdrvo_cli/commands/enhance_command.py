@@ -2,30 +2,11 @@
 
 from __future__ import annotations
 
-import logging
-
 import click
 
 from ..frames import FORMATS
-from ..progress import stderr_console
-
-
-class _ConsoleHandler(logging.Handler):
-    """Log records as ``hdrvo: message`` lines on stderr, above any live progress bar."""
-
-    def emit(self, record: logging.LogRecord) -> None:
-        prefix = "hdrvo: warning: " if record.levelno >= logging.WARNING else "hdrvo: "
-        stderr_console.print(
-            prefix + record.getMessage(), markup=False, highlight=False, soft_wrap=True
-        )
-
-
-def _log_to_stderr() -> logging.Logger:
-    logger = logging.getLogger("hdrvo")
-    if not any(isinstance(h, _ConsoleHandler) for h in logger.handlers):
-        logger.addHandler(_ConsoleHandler())
-    logger.setLevel(logging.INFO)
-    return logger
+from ..progress import log_to_stderr
+from .params import device_option
 
 
 @click.command("enhance")
@@ -60,13 +41,7 @@ def _log_to_stderr() -> logging.Logger:
     metavar="N",
     help="Reset a recurrent network's state every N frames.",
 )
-@click.option(
-    "--device",
-    type=click.Choice(["auto", "cpu", "cuda"]),
-    default="auto",
-    show_default=True,
-    help="Where networks run.",
-)
+@device_option
 @click.option(
     "--precision",
     type=click.Choice(["fp32", "bf16", "fp16"]),
@@ -142,6 +117,6 @@ def command(src: str, dst: str, model: str, format_: str | None, bit_depth: str,
     """
     from ..enhance import enhance_sequence
 
-    logger = _log_to_stderr()
+    logger = log_to_stderr()
     report = enhance_sequence(src, dst, model, format=format_, bit_depth=int(bit_depth), **options)
     logger.info(report.summary())

@@ -16,7 +16,8 @@ from ..evaluate import (
     evaluate,
     format_value,
 )
-from .enhance_command import _log_to_stderr
+from ..progress import log_to_stderr
+from .params import device_option
 
 
 def _names(value: str) -> list[str]:
@@ -114,13 +115,7 @@ def _print_tables(report: EvaluationReport, console: Console) -> None:
     help="Timestamp association tolerance (s) against ground truth.",
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="Degradation noise seed.")
-@click.option(
-    "--device",
-    type=click.Choice(["auto", "cpu", "cuda"]),
-    default="auto",
-    show_default=True,
-    help="Where networks run.",
-)
+@device_option
 @click.option(
     "--overwrite",
     is_flag=True,
@@ -132,6 +127,6 @@ def command(sequences: tuple[str, ...], methods: str, degrade: str, **options) -
     Prints tables (methods as columns, sequences as rows, best in bold, "-" where VO failed)
     and writes results.json, frontend.csv, vo.csv, table_*.csv and plots/*.png into DIR.
     """
-    _log_to_stderr()
+    log_to_stderr()
     report = evaluate(sequences, methods=_names(methods), degradations=_names(degrade), **options)
     _print_tables(report, Console())

@@ -14,3 +14,12 @@ def size_callback(ctx: click.Context, param: click.Parameter, value: str | None)
     except ValueError:
         raise click.BadParameter(f"expected WIDTHxHEIGHT, e.g. 800x400, got {value!r}") from None
     return width, height
+
+
+device_option = click.option(
+    "--device",
+    type=click.Choice(["auto", "cpu", "cuda"]),
+    default="auto",
+    show_default=True,
+    help="Where networks run (auto: CUDA when available).",
+)

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from ..errors import HdrvoError
-from ..lineplot import COLORS, _legend, _put, nice_ticks
+from ..lineplot import COLORS, draw_legend, nice_ticks, put_text
 
 _INK = (40, 40, 40)
 
@@ -65,8 +65,8 @@ def trajectory_plot(
     bar = max(t for t in nice_ticks(0.0, span / 4.0, 2) if t > 0) if span > 0 else 1.0
     x0, y0 = margin, height - margin
     cv2.line(canvas, (x0, y0), (x0 + int(round(bar * scale)), y0), _INK, 2)
-    _put(canvas, f"{bar:g} m", x0, y0 + 4)
+    put_text(canvas, f"{bar:g} m", x0, y0 + 4)
     if title:
-        _put(canvas, title, margin, 10)
-    _legend(canvas, ["ground truth", *estimates], width - 8, top, (_INK, *COLORS))
+        put_text(canvas, title, margin, 10)
+    draw_legend(canvas, ["ground truth", *estimates], width - 8, top, (_INK, *COLORS))
     return canvas.astype(np.float32) / np.float32(255.0)
