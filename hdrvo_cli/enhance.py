@@ -7,11 +7,9 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import numpy as np
-
 from .enhancers.registry import Enhancer, create_enhancer
 from .frames import Frame, open_sink, open_source
-from .gradients import gradient_information
+from .gradstats import GainMeter
 from .imageconv import to_gray
 from .progress import progress_bar
 
@@ -164,7 +162,7 @@ def enhance_sequence(
         )
         enhancer = create_enhancer(model, **options)
     started = time.perf_counter()
-    g_in, g_out = [], []
+    gain = GainMeter("paper")
     with open_source(src, skip_bad=skip_bad) as source:
         with open_sink(
             dst,
@@ -183,13 +181,9 @@ def enhance_sequence(
                 for frame in enhance_frames(inputs, enhancer, reset_every, skip=sink.resumed):
                     sink.write(frame)
                     if stats:
-                        g_in.append(gradient_information(to_gray(inputs.frame.image)))
-                        g_out.append(gradient_information(frame.image))
+                        gain.add(to_gray(inputs.frame.image), frame.image)
                     bar.update(task, completed=sink.written + sink.kept + source.skipped)
     seconds = time.perf_counter() - started
-    mean_in = float(np.mean(g_in)) if g_in else None
-    mean_out = float(np.mean(g_out)) if g_out else None
-    ratios = [o / i for i, o in zip(g_in, g_out, strict=True) if i > 0]
     return EnhanceReport(
         source=str(src),
         destination=str(dst),
@@ -199,9 +193,9 @@ def enhance_sequence(
         frames_skipped=source.skipped,
         seconds=seconds,
         fps=sink.written / seconds if seconds > 0 else 0.0,
-        gradient_in=mean_in,
-        gradient_out=mean_out,
-        gradient_gain=float(np.mean(ratios)) if ratios else None,
+        gradient_in=gain.mean_in,
+        gradient_out=gain.mean_out,
+        gradient_gain=gain.mean,
     )
 
 
