@@ -140,8 +140,7 @@ def _project_copy(dst: Path) -> Path:
     symlink), models/ -- without the repository's own weights."""
     dst.mkdir()
     shutil.copy(REPO / "pyproject.toml", dst / "pyproject.toml")
-    readme = REPO / "README.md"  # pyproject's readme; the lead writes it late
-    (dst / "README.md").write_text(readme.read_text() if readme.is_file() else "# hdrvo\n")
+    shutil.copy(REPO / "README.md", dst / "README.md")  # pyproject's readme
     shutil.copytree(
         REPO / "hdrvo_cli",
         dst / "hdrvo_cli",
