@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,7 +29,7 @@ import torch
 from torch import nn
 
 from .errors import HdrvoError
-from .frames.atomic import partial_path
+from .frames.atomic import atomic_path
 from .nets.base import MULTIPLE, EnhancementNet
 from .nets.fuse import inference_copy
 from .nets.weights import load_network
@@ -236,13 +235,9 @@ def export_model(model: str | Path, out: str | Path, fmt: str | None = None, *,
     if not out.parent.is_dir():
         raise HdrvoError(f"output folder does not exist: {out.parent}")
     net, card = load_network(model)
-    tmp = partial_path(out)
-    try:
+    with atomic_path(out) as tmp:
         (export_onnx if fmt == "onnx" else export_torchscript)(net, tmp, card)
         report = ExportReport(out, fmt, net.name, net.recurrent)
         if check:
             report.parity, report.parity_note = parity_check(net, tmp, fmt)
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
     return report

@@ -7,6 +7,8 @@ a rerun with ``--resume`` can trust every file it finds under a final name.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 _PARTIAL_TAG = ".hdrvo-partial-"
@@ -17,16 +19,24 @@ def partial_path(path: Path) -> Path:
     return path.with_name(f".{path.stem}{_PARTIAL_TAG}{os.getpid()}{path.suffix}")
 
 
+@contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """Yield a temporary sibling of ``path`` to write; on success it replaces ``path``.
+
+    If the block raises, the temporary file is removed and ``path`` is left untouched.
+    """
+    tmp = partial_path(Path(path))
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def atomic_write(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary sibling and ``os.replace``."""
-    tmp = partial_path(path)
-    try:
-        with open(tmp, "wb") as handle:
-            handle.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        handle.write(data)
 
 
 def remove_partials(folder: Path) -> int:

@@ -25,7 +25,7 @@ import torch
 
 from .. import __version__
 from ..errors import HdrvoError
-from ..frames.atomic import partial_path
+from ..frames.atomic import atomic_path
 from . import NETWORK_NAMES, EnhancementNet, build_network
 
 FORMAT = "hdrvo-weights/1"
@@ -96,12 +96,8 @@ def save_weights(path: str | Path, model: EnhancementNet, card: dict | None = No
         "state_dict": tensors,
     }
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = partial_path(path)
-    try:
+    with atomic_path(path) as tmp:
         torch.save(payload, tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return full
 
 

@@ -47,6 +47,7 @@ import torch.distributed as dist
 from torch import nn
 
 from ..errors import HdrvoError
+from ..frames.atomic import atomic_path, atomic_write
 from ..progress import progress_bar, stderr_console
 from .dataset import SampleSet, manifest_path, read_manifest, select, split_scenes
 from .losses import LOG_EPSILON, invariance_loss, log_rmse, recurrent_loss
@@ -160,21 +161,14 @@ def init_fusion_passthrough(net: nn.Module) -> None:
         conv.bias.fill_(FUSION_INIT["bias"])
 
 
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    write(tmp)
-    os.replace(tmp, path)
-
-
 def _write_logs(folder: Path, history: list[dict], header: dict) -> None:
     columns = list(dict.fromkeys(k for row in history for k in row))
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns)
     writer.writeheader()
     writer.writerows(history)
-    _atomic_write(folder / "log.csv", lambda p: p.write_text(buffer.getvalue()))
-    _atomic_write(folder / "log.json",
-                  lambda p: p.write_text(json.dumps({**header, "epochs": history}, indent=1)))
+    atomic_write(folder / "log.csv", buffer.getvalue().encode())
+    atomic_write(folder / "log.json", json.dumps({**header, "epochs": history}, indent=1).encode())
 
 
 def _rng_states() -> dict:
@@ -296,7 +290,8 @@ class _Stage:
                  "epoch": self.epoch, "step": self.step, "rng": _rng_states(),
                  "history": self.history, "seconds": self.seconds,
                  "settings": self._settings(), "init": self.init_info}
-        _atomic_write(self.folder / CHECKPOINT, lambda p: torch.save(state, p))
+        with atomic_path(self.folder / CHECKPOINT) as tmp:
+            torch.save(state, tmp)
 
     def load_checkpoint(self) -> None:
         path = self.folder / CHECKPOINT
@@ -466,8 +461,8 @@ def train(data: Path, out: Path, model: str, stages: Sequence[str], *,
         weights = folder / f"{model}.pt"
         if rank == 0:
             save_weights(weights, stage.net, _card(stage, done, data))
-            shutil.copyfile(weights, out / f".{model}.pt.tmp")
-            os.replace(out / f".{model}.pt.tmp", out / f"{model}.pt")
+            with atomic_path(out / f"{model}.pt") as tmp:
+                shutil.copyfile(weights, tmp)
         results.append(StageResult(stage_name, weights, stage.epoch, stage.step, stage.seconds,
                                    len(stage.train_set), len(stage.val_set), stage.val_scenes,
                                    stage.history[-1]))
