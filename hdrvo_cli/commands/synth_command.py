@@ -7,20 +7,13 @@ import json
 import click
 
 from ..synth.sequences import CONDITIONS  # plain names; mitsuba is imported only to render
-
-
-def _size(ctx: click.Context, param: click.Parameter, value: str) -> tuple[int, int]:
-    try:
-        width, height = (int(v) for v in value.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"expected WIDTHxHEIGHT, e.g. 376x240, got {value!r}") from None
-    return width, height
+from .params import size_callback
 
 
 def _render_options(size: str, spp: int, variant: str):
     """The options both subcommands share, with their own defaults."""
     options = [
-        click.option("--size", default=size, show_default=True, callback=_size,
+        click.option("--size", default=size, show_default=True, callback=size_callback,
                      help="Frame size WIDTHxHEIGHT."),
         click.option("--spp", type=click.IntRange(1), default=spp, show_default=True,
                      help="Samples per pixel per light layer."),
