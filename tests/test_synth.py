@@ -17,13 +17,15 @@ from hdrvo_cli.synth.trajectory import handheld_path, look_at, rotation_to_quate
 
 
 def _mitsuba():
+    """Mitsuba as ``hdrvo synth`` gets it: llvm_ad_rgb, or scalar_rgb where LLVM cannot render
+    (probed in a subprocess, so rendering here cannot abort the test run)."""
     try:
         from hdrvo_cli.synth.render import require_mitsuba
 
         mi = require_mitsuba("llvm_ad_rgb")
         mi.render(mi.load_dict({"type": "scene", "integrator": {"type": "path"}, "sensor": {
             "type": "perspective", "film": {"type": "hdrfilm", "width": 4, "height": 4}}}))
-    except Exception as exc:  # missing package, or libLLVM too old to render
+    except Exception as exc:  # missing package, or no variant renders
         pytest.skip(f"mitsuba cannot render here: {exc}")
     return mi
 
@@ -140,6 +142,33 @@ def test_synth_without_mitsuba_is_one_clear_line(tmp_path, monkeypatch):
     result = CliRunner().invoke(main, ["synth", "sets", str(tmp_path / "o"), "--size", "8x8"])
     assert result.exit_code == 2
     assert result.output.count("\n") == 1 and "hdrvo: error:" in result.output
+
+
+def test_llvm_probe_survives_a_crashing_backend_and_names_the_fix(monkeypatch):
+    from hdrvo_cli.synth import render
+
+    monkeypatch.setattr(render, "_LLVM_PROBE", "import os; print('15.0.6', flush=True); os.abort()")
+    problem = render.llvm_problem.__wrapped__()
+    assert problem.startswith("Mitsuba's LLVM backend crashes with libLLVM 15.0.6")
+    assert "apt-get install libllvm19" in problem and "DRJIT_LIBLLVM_PATH" in problem
+    monkeypatch.setattr(render, "_LLVM_PROBE", "pass")
+    assert render.llvm_problem.__wrapped__() is None
+
+
+def test_llvm_variants_fall_back_to_scalar_with_one_warning(monkeypatch, caplog):
+    from hdrvo_cli.synth import render
+
+    available = ("scalar_rgb", "scalar_spectral", "llvm_ad_rgb", "llvm_ad_mono",
+                 "llvm_ad_spectral")
+    monkeypatch.setattr(render, "llvm_problem", lambda: "LLVM is broken here")
+    fallback = render._usable_variant.__wrapped__
+    with caplog.at_level("WARNING", logger="hdrvo"):
+        assert fallback("llvm_ad_mono", available) == "scalar_rgb"
+        assert fallback("llvm_ad_spectral", available) == "scalar_spectral"
+        assert fallback("cuda_ad_rgb", available) == "cuda_ad_rgb"  # not LLVM: untouched
+    assert [r.getMessage() for r in caplog.records] == [
+        "LLVM is broken here; rendering with scalar_rgb instead (about 3x slower)",
+        "LLVM is broken here; rendering with scalar_spectral instead (about 3x slower)"]
 
 
 def test_test_sequences_layout_ground_truth_and_held_out_split(tmp_path):

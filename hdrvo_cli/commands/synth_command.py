@@ -6,6 +6,7 @@ import json
 
 import click
 
+from ..progress import log_to_stderr
 from ..synth.sequences import CONDITIONS  # plain names; mitsuba is imported only to render
 from .params import size_callback
 
@@ -19,7 +20,9 @@ def _render_options(size: str, spp: int, variant: str):
                      help="Samples per pixel per light layer."),
         click.option("--fov", type=float, default=75.0, show_default=True,
                      help="Horizontal field of view in degrees."),
-        click.option("--variant", default=variant, show_default=True, help="Mitsuba variant."),
+        click.option("--variant", default=variant, show_default=True,
+                     help="Mitsuba variant; an llvm_* one falls back to scalar_rgb (slower, "
+                     "with a warning) where the LLVM backend cannot render."),
         click.option("--seed", type=int, default=0, show_default=True, help="Random seed."),
         click.option("--resume", is_flag=True, help="Continue an interrupted run in OUT."),
         click.option("--overwrite", is_flag=True, help="Replace existing output in OUT."),
@@ -57,6 +60,7 @@ def sets(out: str, scenes: int, first: int, poses: int, setups: int, size: tuple
     """Illumination sets in OUT: per scene, one subfolder per lighting setup (for augment)."""
     from ..synth.sets import render_illumination_sets
 
+    log_to_stderr()
     summary = render_illumination_sets(
         out, scenes=scenes, first=first, poses=poses, setups=setups, width=size[0],
         height=size[1], spp=spp, fov=fov, seed=seed, split=split, variant=variant,
@@ -82,6 +86,7 @@ def sequences(out: str, conditions: str, frames: int, size: tuple[int, int], spp
     """Test sequences (DSO layout + TUM groundtruth.txt) for the nine lighting conditions."""
     from ..synth.sequences import render_test_sequences
 
+    log_to_stderr()
     summary = render_test_sequences(
         out, conditions=tuple(c.strip() for c in conditions.split(",") if c.strip()),
         frames=frames, width=size[0], height=size[1], spp=spp, fov=fov, fps=fps, seed=seed,

@@ -7,7 +7,11 @@ image, so any lighting setup is a weighted sum of layers and needs no re-render.
 
 from __future__ import annotations
 
+import functools
+import logging
 import math
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -16,22 +20,71 @@ from ..errors import HdrvoError
 from .scene import wall_frame
 from .textures import make_texture, srgb_to_linear
 
+log = logging.getLogger("hdrvo")
 _FLIP = np.diag([-1.0, -1.0, 1.0, 1.0])  # OpenCV camera (x right, y down) -> Mitsuba (x left, y up)
 
 
+_LLVM_FIX = "apt-get install libllvm19 (or set DRJIT_LIBLLVM_PATH)"
+# runs in a child: a libLLVM that cannot compile Mitsuba's kernels aborts the interpreter
+_LLVM_PROBE = """
+import drjit, mitsuba as mi
+mi.set_variant("llvm_ad_rgb")
+print(".".join(map(str, drjit.detail.llvm_version())), flush=True)
+mi.render(mi.load_dict({"type": "scene", "integrator": {"type": "path"}, "sensor": {
+    "type": "perspective", "film": {"type": "hdrfilm", "width": 4, "height": 4}}}))
+"""
+
+
+@functools.cache
+def llvm_problem() -> str | None:
+    """None when Mitsuba's LLVM variants render here, else why not (one line naming the fix).
+
+    Probed once per process by rendering 4x4 pixels in a subprocess, where a crash is a "no".
+    """
+    try:
+        probe = subprocess.run([sys.executable, "-c", _LLVM_PROBE], capture_output=True,
+                               text=True, timeout=300)
+    except subprocess.TimeoutExpired:
+        return f"Mitsuba's LLVM backend hangs on a 4x4 test render; {_LLVM_FIX}"
+    if probe.returncode == 0:
+        return None
+    version = probe.stdout.strip()
+    if not version:
+        return f"Mitsuba's LLVM backend finds no usable libLLVM on this machine; {_LLVM_FIX}"
+    how = "crashes" if probe.returncode < 0 else "fails"  # killed by a signal (abort) or not
+    return f"Mitsuba's LLVM backend {how} with libLLVM {version} on this machine; {_LLVM_FIX}"
+
+
+@functools.cache
+def _usable_variant(variant: str, available: tuple[str, ...]) -> str:
+    """``variant``, or for an llvm_* one where LLVM cannot render its scalar twin (warned once)."""
+    problem = llvm_problem() if variant.startswith("llvm_") else None
+    if problem is None:
+        return variant
+    twin = variant.replace("llvm_ad_", "scalar_")
+    fallback = twin if twin in available else "scalar_rgb"
+    log.warning("%s; rendering with %s instead (about 3x slower)", problem, fallback)
+    return fallback
+
+
 def require_mitsuba(variant: str):
-    """Import mitsuba and set ``variant``; a clear HdrvoError when it is missing or broken."""
+    """Import mitsuba and set ``variant``; a clear HdrvoError when it is missing or broken.
+
+    An llvm_* variant falls back to a scalar one where the LLVM backend cannot render (see
+    ``llvm_problem``); ``mi.variant()`` names the variant actually set.
+    """
     try:
         import mitsuba as mi
     except Exception as exc:  # ImportError, or a missing libLLVM raising at import
         raise HdrvoError(
             f"hdrvo synth needs Mitsuba 3 (pip install 'hdrvo[synth]'): {exc}".splitlines()[0]
         ) from exc
+    usable = _usable_variant(variant, tuple(mi.variants()))
     try:
-        mi.set_variant(variant)
+        mi.set_variant(usable)
     except Exception as exc:
         raise HdrvoError(
-            f"Mitsuba variant {variant!r} is unavailable (have {mi.variants()})"
+            f"Mitsuba variant {usable!r} is unavailable (have {mi.variants()})"
         ) from exc
     return mi
 
@@ -68,8 +121,8 @@ class LayerRenderer:
     ) -> None:
         self.mi = require_mitsuba(variant)
         self.spec, self.width, self.height, self.fov, self.spp = spec, width, height, fov, spp
-        self.variant, self.sampler = variant, sampler
-        self.mono = "mono" in variant
+        self.variant, self.sampler = self.mi.variant(), sampler  # the variant actually set
+        self.mono = "mono" in variant  # kept by a fallback variant: grey inputs, luminance film
         self.lights = [light["name"] for light in spec["lights"]]
         integ = {"type": integrator}
         if integrator == "path":

@@ -206,7 +206,7 @@ def render_test_sequences(
                     "seed": seed, "scene": spec["id"], "frames": frames, "fps": fps,
                     "width": width, "height": height,
                     "intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy},
-                    "render": {"variant": variant, "integrator": "path", "max_depth": 3,
+                    "render": {"variant": renderer.variant, "integrator": "path", "max_depth": 3,
                                "sampler": "multijitter",
                                "spp": spp, "fov": fov, "layers": len(renderer.lights),
                                "frames_rendered": rendered, "seconds": seconds,

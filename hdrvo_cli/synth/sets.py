@@ -106,7 +106,7 @@ def render_scene_set(
         "kind": "illumination-set", "scene": spec["id"], "split": split, "seed": seed,
         "index": index, "width": width, "height": height,
         "intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy},
-        "render": {"variant": variant, "integrator": "path", "max_depth": 3, "spp": spp,
+        "render": {"variant": renderer.variant, "integrator": "path", "max_depth": 3, "spp": spp,
                    "fov": fov, "seconds": render_s, "layers": len(path) * len(renderer.lights),
                    "seconds_per_layer": render_s / max(1, len(path) * len(renderer.lights))},
         "poses": [p.tolist() for p in path], "setups": setup_specs, "spec": spec,
