@@ -134,6 +134,8 @@ def enhance_sequence(
     bit_depth: int = 8,
     lossless: bool = True,
     skip_bad: bool = False,
+    strict: bool = False,
+    timestamps: str = "check",
     overwrite: bool = False,
     resume: bool = False,
     fps: float | None = None,
@@ -149,7 +151,8 @@ def enhance_sequence(
     options are passed only where they apply (see :func:`enhancer_options`). Output pixels:
     the enhanced float image rounded to ``bit_depth`` bits, so 16-bit input written at 8 bits
     maps v/65535 -> round(255 v/65535). ``stats``: measure the gradient information of every
-    written frame before and after (two Sobel passes each). One frame is in memory at a time.
+    written frame before and after (two Sobel passes each). ``skip_bad``, ``strict`` and
+    ``timestamps`` go to ``open_source``. One frame is in memory at a time.
     A rich progress bar goes to stderr when ``progress``. Raises :class:`HdrvoError` on bad
     input or output.
     """
@@ -163,7 +166,7 @@ def enhance_sequence(
         enhancer = create_enhancer(model, **options)
     started = time.perf_counter()
     gain = GainMeter("paper")
-    with open_source(src, skip_bad=skip_bad) as source:
+    with open_source(src, skip_bad=skip_bad, strict=strict, timestamps=timestamps) as source:
         with open_sink(
             dst,
             like=source,

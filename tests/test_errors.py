@@ -3,6 +3,7 @@ names the problem, no traceback, and no output left behind where none should be.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -188,3 +189,85 @@ def test_full_disk_while_writing_frames_leaves_no_partial_file(frames, tmp_path,
     monkeypatch.setattr(atomic, "open", FullDisk, raising=False)
     _assert_error(_enhance(frames, tmp_path / "out", "-m", "none"), "no space left on device")
     assert list((tmp_path / "out").iterdir()) == []
+
+
+def _snapshot(root):
+    """Every file under ``root`` with its bytes (to show an input stayed byte-identical)."""
+    return {p: p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    ("header", "fragment"),
+    [
+        (b"YUV4MPEG2 W-5 H0 F30:1\nFRAME\nxx", "-5x0 frame"),
+        (b"YUV4MPEG2 W100000 H2 Cmono\n", "100000x2 frame"),
+        (b"YUV4MPEG2 W4 H2 Cfoo\nFRAME\n" + bytes(8), "unsupported y4m colour space Cfoo"),
+        (b"YUV4MPEG2 W4 H2 C420p99\n", "colour space C420p99"),
+        (b"YUV4MPEG2 W4 H2 Cmono", "header line is not terminated"),
+    ],
+)
+def test_malformed_y4m_header_on_stdin(tmp_path, header, fragment):
+    _assert_error(_enhance("-", tmp_path / "out", "-m", "none", input=header), fragment)
+    assert not (tmp_path / "out").exists()
+
+
+def test_dso_times_for_fewer_frames_than_images_is_refused(euroc_dir, tmp_path):
+    from io_support import make_dso
+
+    seq = make_dso(euroc_dir, tmp_path / "seq", 20)
+    times = (seq / "times.txt").read_text().splitlines(keepends=True)
+    (seq / "times.txt").write_text("".join(times[:10]))
+    before = _snapshot(seq)
+    _assert_error(_enhance(seq, tmp_path / "out", "-m", "none"), "times.txt", "10 lines for 20")
+    assert not (tmp_path / "out").exists()
+    result = _enhance(seq, tmp_path / "out", "-m", "none", "--timestamps", "ignore")
+    assert result.exit_code == 0, result.output
+    assert "ignoring times.txt" in result.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["camera.txt", "images"]
+    assert len(list((tmp_path / "out" / "images").iterdir())) == 20
+    assert _snapshot(seq) == before
+
+
+def test_euroc_and_tum_listings_that_disagree_with_the_images_are_refused(euroc_dir, tmp_path):
+    cam = tmp_path / "euroc" / "mav0" / "cam0"
+    copy_frames(euroc_dir, cam / "data", 4)
+    rows = (euroc_dir / "cam0" / "data.csv").read_text().splitlines(keepends=True)
+    (cam / "data.csv").write_text("".join(rows[:4]))  # header + 3 rows
+    tum = tmp_path / "tum"
+    frames = copy_frames(euroc_dir, tum / "rgb", 3)
+    (tum / "rgb.txt").write_text(
+        "".join(f"{i * 0.05:.6f} rgb/{p.name}\n" for i, p in enumerate(frames))
+        + "0.150000 rgb/missing.png\n0.200000 rgb/gone.png\n"
+    )
+    for seq, fragment in ((tmp_path / "euroc", "3 rows for 4 images"),
+                          (tum, "5 rows for 3 images")):
+        before = _snapshot(seq)
+        _assert_error(_enhance(seq, tmp_path / "out", "-m", "none"), fragment, "--timestamps")
+        assert not (tmp_path / "out").exists() and _snapshot(seq) == before
+    result = _enhance(tum, tmp_path / "out", "-m", "none", "--timestamps", "ignore")
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["rgb"]
+
+
+def test_truncated_video_warns_where_it_ends_and_strict_refuses(tmp_path):
+    from hdrvo_cli.frames.video import VideoWriter
+
+    writer = VideoWriter(tmp_path / "full.mkv", 30.0, 8, lossless=True)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        writer.write(rng.random((48, 64), dtype=np.float32))
+    writer.close()
+    data = (tmp_path / "full.mkv").read_bytes()
+    (tmp_path / "half.mkv").write_bytes(data[: len(data) // 2])
+    result = _enhance(tmp_path / "half.mkv", tmp_path / "out", "-m", "none")
+    assert result.exit_code == 0, result.output
+    warnings = [line for line in result.stderr.splitlines() if "hdrvo: warning:" in line]
+    assert len(warnings) == 1, result.stderr
+    ended = re.search(r"ended early, at frame (\d+) of the 20 ", warnings[0])
+    assert ended and 0 < int(ended[1]) < 20, warnings[0]
+    assert len(list((tmp_path / "out").iterdir())) == int(ended[1])
+    full = _enhance(tmp_path / "full.mkv", tmp_path / "o2", "-m", "none")
+    assert full.exit_code == 0 and "warning" not in full.stderr
+    _assert_error(_enhance(tmp_path / "half.mkv", tmp_path / "o3", "-m", "none", "--strict"),
+                  f"ended early, at frame {ended[1]} of the 20")
+    assert (tmp_path / "half.mkv").read_bytes() == data[: len(data) // 2]

@@ -344,14 +344,32 @@ def test_stale_frames_in_output_are_reported(tmp_path, caplog):
     assert "1 image files this run did not write" in caplog.text
 
 
-def test_dso_times_with_the_wrong_line_count_are_not_mirrored(euroc_dir, tmp_path, caplog):
+def test_timestamp_files_that_disagree_with_the_images_stop_unless_ignored(
+    euroc_dir, slider_dir, tmp_path, caplog
+):
     seq = _dso(euroc_dir, tmp_path / "seq", 3)
     (seq / "times.txt").write_text("00000 0.0\n00001 0.05\n")
-    with caplog.at_level(logging.WARNING, logger="hdrvo"):
-        _copy_through(seq, tmp_path / "out")
-    assert "has 2 lines for 3 images" in caplog.text
-    assert not (tmp_path / "out" / "times.txt").exists()
+    with pytest.raises(HdrvoError, match="has 2 lines for 3 images"):
+        open_source(seq)
+    with caplog.at_level(logging.INFO, logger="hdrvo"):
+        with open_source(seq, timestamps="ignore") as source:
+            assert source.kind == "dso" and source.fps is None
+            with open_sink(tmp_path / "out", like=source) as sink:
+                for frame in source:
+                    sink.write(frame)
+    assert "ignoring times.txt" in caplog.text
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["camera.txt", "images"]
     assert len(list((tmp_path / "out" / "images").iterdir())) == 3
+    listed = tmp_path / "listed"
+    (listed / "images").mkdir(parents=True)
+    for path in sorted((slider_dir / "images").iterdir())[:3]:
+        (listed / "images" / path.name).write_bytes(path.read_bytes())
+    rows = (slider_dir / "images.txt").read_text().splitlines(keepends=True)
+    (listed / "images.txt").write_text("".join(rows[:2] + rows[5:7]))
+    with pytest.raises(HdrvoError, match=r"4 rows for 3 images .*1 images without a row, 2 rows"):
+        open_source(listed)
+    with open_source(listed, timestamps="ignore") as source:
+        assert source.kind == "listed" and [f.timestamp for f in source] == [None] * 3
 
 
 @pytest.mark.parametrize("format", ["tif", "pgm", "bmp"])

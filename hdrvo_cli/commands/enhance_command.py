@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ..frames import FORMATS
+from ..frames.layouts import TIMESTAMPS
 from ..progress import log_to_stderr
 from .params import device_option
 
@@ -90,6 +91,20 @@ from .params import device_option
     help="y4m output: Cmono, or C420jpeg with neutral chroma.",
 )
 @click.option("--skip-bad", is_flag=True, help="Skip unreadable frames instead of stopping.")
+@click.option(
+    "--strict",
+    is_flag=True,
+    help="A video that ends before the frame count its container announces is an error "
+    "(default: a warning).",
+)
+@click.option(
+    "--timestamps",
+    type=click.Choice(TIMESTAMPS),
+    default="check",
+    show_default=True,
+    help="A layout's times.txt / data.csv / images.txt / rgb.txt: check that it matches the "
+    "images (else stop), or ignore it (neither read nor mirrored).",
+)
 @click.option("--overwrite", is_flag=True, help="Replace an existing output.")
 @click.option("--resume", is_flag=True, help="Keep frames an earlier run wrote (folder output).")
 @click.option(

@@ -11,6 +11,11 @@
   with ``data.csv`` (rows of the frames written) and ``sensor.yaml``.
 * RPG event-camera / TUM style: ``images/`` with ``images.txt`` (or ``rgb/`` with
   ``rgb.txt``), rows ``t images/NAME``, and ``calib.txt``; mirrored the same way.
+
+A timestamp file (``times.txt``, ``data.csv``, ``images.txt``/``rgb.txt``) must agree with
+the images: one line per image for DSO (it pairs them by position), one row per image and no
+row without one for the listings. Otherwise reading stops with an HdrvoError, unless the
+layout was detected with ``timestamps="ignore"``: then the file is neither read nor mirrored.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from ..errors import HdrvoError
 from .atomic import atomic_write
 
 log = logging.getLogger("hdrvo")
+TIMESTAMPS = ("check", "ignore")  # what to do with a layout's timestamp file (see above)
 
 
 def _seconds(text: str, source: Path) -> float:
@@ -50,23 +56,24 @@ class DsoLayout:
     times_rows: list[tuple[str, str]] | None = None
     kind: str = "dso"
     has_exposure: bool = False
+    ignored: bool = False  # times.txt exists but is neither read nor mirrored
 
     def timestamps(self, names: list[str]) -> list[float | None]:
-        """Seconds per image; times.txt lines pair with images by position, as in DSO."""
+        """Seconds per image; times.txt lines pair with images by position, as in DSO.
+
+        A line count other than the image count is an HdrvoError naming both counts.
+        """
         rows = self.times_rows
         if rows is None:
             return [None] * len(names)
+        times = self.root / "times.txt"
         if len(rows) != len(names):
-            log.warning(
-                "%s has %d lines for %d images; DSO ignores such a file, so the output gets "
-                "no times.txt",
-                self.root / "times.txt",
-                len(rows),
-                len(names),
+            raise HdrvoError(
+                f"{times} has {len(rows)} lines for {len(names)} images in {self.images}; DSO "
+                f"would ignore every timestamp (fix it, or pass --timestamps ignore to write "
+                f"the frames without times.txt)"
             )
-            self.times_rows = None
-            return [None] * len(names)
-        return [_seconds(t, self.root / "times.txt") for _, t in rows]
+        return [_seconds(t, times) for _, t in rows]
 
     def output_images(self, dst: Path) -> Path:
         """Where the mirrored output keeps its frames."""
@@ -83,6 +90,8 @@ class DsoLayout:
 
     def describe(self) -> None:
         """Log what the mirrored output leaves out and why."""
+        if self.ignored:
+            log.info("ignoring times.txt (--timestamps ignore): the output has none")
         if self.times_rows and self.has_exposure:
             log.info("times.txt: the exposure column is dropped (enhanced frames do not have it)")
         skipped = [n for n in ("pcalib.txt", "vignette.png") if (self.root / n).exists()]
@@ -115,6 +124,8 @@ class ListedLayout:
     header: list[str] = field(default_factory=list)
     stamps: dict[str, str] = field(default_factory=dict)
     names: list[str] = field(default_factory=list)
+    rows: int = 0
+    ignored: bool = False  # the listing exists but is neither read nor mirrored
 
     @property
     def prefix(self) -> str:
@@ -136,18 +147,26 @@ class ListedLayout:
             parts = line.strip().split(sep, 1)
             if len(parts) == 2:
                 self.stamps[parts[1].strip().rsplit("/", 1)[-1]] = parts[0].strip()
+                self.rows += 1
 
     def timestamps(self, names: list[str]) -> list[float | None]:
-        """Seconds per image from the listing, matched by file name."""
+        """Seconds per image from the listing, matched by file name.
+
+        An image without a row, or a row without an image, is an HdrvoError naming the counts.
+        """
         self.names = names
+        if self.ignored:
+            return [None] * len(names)
         listing = self.root / self.base / self.listing
-        missing = sum(name not in self.stamps for name in names)
-        if missing:
-            log.warning("%d images have no row in %s", missing, listing)
-        return [
-            _seconds(self.stamps[n], listing) * self.stamp_scale if n in self.stamps else None
-            for n in names
-        ]
+        unlisted = sum(name not in self.stamps for name in names)
+        orphans = len(self.stamps.keys() - set(names))
+        if unlisted or orphans:
+            raise HdrvoError(
+                f"{listing} has {self.rows} rows for {len(names)} images in {self.images} "
+                f"({unlisted} images without a row, {orphans} rows without an image); fix it, "
+                f"or pass --timestamps ignore to write the frames without {self.listing}"
+            )
+        return [_seconds(self.stamps[n], listing) * self.stamp_scale for n in names]
 
     def output_images(self, dst: Path) -> Path:
         return dst / self.base / self.folder
@@ -156,21 +175,25 @@ class ListedLayout:
         """Write the listing's rows for the written frames (source names map to output
         names) and copy the calibration files."""
         out = dst / self.base
-        by_index = {w.index: w.name for w in written}
-        rows = [
-            f"{self.stamps[name]}{self.separator}{self.prefix}{by_index[i]}\n"
-            for i, name in enumerate(self.names)
-            if i in by_index and name in self.stamps
-        ]
-        atomic_write(out / self.listing, "".join(self.header + rows).encode())
+        if not self.ignored:
+            by_index = {w.index: w.name for w in written}
+            rows = [
+                f"{self.stamps[name]}{self.separator}{self.prefix}{by_index[i]}\n"
+                for i, name in enumerate(self.names)
+                if i in by_index
+            ]
+            atomic_write(out / self.listing, "".join(self.header + rows).encode())
         for name in self.copies:
             if (self.root / self.base / name).is_file():
                 atomic_write(out / name, (self.root / self.base / name).read_bytes())
 
     def describe(self) -> None:
         where = f"{self.base}/" if self.base else ""
-        files = ", ".join((f"{self.folder}/", self.listing) + self.copies)
+        listing = () if self.ignored else (self.listing,)
+        files = ", ".join((f"{self.folder}/", *listing) + self.copies)
         log.info("%s layout: mirroring %s{%s}", self.kind, where, files)
+        if self.ignored:
+            log.info("ignoring %s (--timestamps ignore): the output has none", self.listing)
         other = (self.root / self.base).parent / "cam1"
         if self.kind == "euroc" and self.base and other.is_dir():
             log.info("only cam0 is enhanced; run again on %s for stereo", other)
@@ -190,12 +213,19 @@ def _read_times(path: Path) -> tuple[list[tuple[str, str]], bool]:
     return rows, exposure
 
 
-def detect_layout(path: Path) -> Layout | None:
-    """The DSO, EuRoC or RPG/TUM layout rooted at folder ``path``, or None for anything else."""
+def detect_layout(path: Path, timestamps: str = "check") -> Layout | None:
+    """The DSO, EuRoC or RPG/TUM layout rooted at folder ``path``, or None for anything else.
+
+    ``timestamps``: "check" reads its timestamp file (checked against the images when they
+    are listed), "ignore" neither reads nor mirrors it.
+    """
+    if timestamps not in TIMESTAMPS:
+        raise HdrvoError(f"timestamps must be one of {TIMESTAMPS}, not {timestamps!r}")
+    ignore = timestamps == "ignore"
     images = next((path / n for n in ("images", "images.zip") if (path / n).exists()), None)
     if images is not None and ((path / "times.txt").is_file() or (path / "camera.txt").is_file()):
-        layout = DsoLayout(path, images)
-        if (path / "times.txt").is_file():
+        layout = DsoLayout(path, images, ignored=ignore and (path / "times.txt").is_file())
+        if (path / "times.txt").is_file() and not ignore:
             layout.times_rows, layout.has_exposure = _read_times(path / "times.txt")
         return layout
     candidates = [(base, "data", "data.csv") for base in ("", "cam0", "mav0/cam0")]
@@ -210,6 +240,8 @@ def detect_layout(path: Path) -> Layout | None:
                 layout = ListedLayout(
                     path, base, folder, listing, "listed", " ", 1.0, ("calib.txt",)
                 )
-            layout.read_listing()
+            layout.ignored = ignore
+            if not ignore:
+                layout.read_listing()
             return layout
     return None

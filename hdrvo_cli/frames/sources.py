@@ -171,19 +171,33 @@ class ImageFilesSource(FrameSource):
 
 
 class VideoSource(FrameSource):
-    """Frames of a video file, named ``frame_000000.png`` onwards, timestamps index / fps."""
+    """Frames of a video file, named ``frame_000000.png`` onwards, timestamps index / fps.
+
+    A stream that ends before the frame count its container announces (a truncated file) is
+    logged as a warning, or with ``strict`` raised as an HdrvoError, once the frames run out.
+    """
 
     kind = "video"
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+    def __init__(self, path: Path, *, strict: bool = False) -> None:
+        self.path, self.strict = path, strict
         self.reader = VideoReader(path)
         self.fps, self.count = self.reader.fps, self.reader.count
 
     def __iter__(self) -> Iterator[Frame]:
+        decoded = 0
         for index, image in enumerate(self.reader):
             stamp = index / self.fps if self.fps else None
             yield Frame(image, generated_name(index), index, stamp, self.reader.bit_depth)
+            decoded = index + 1
+        if self.count is not None and decoded < self.count:
+            message = (
+                f"video {self.path} ended early, at frame {decoded} of the {self.count} its "
+                f"container announces (a truncated file?)"
+            )
+            if self.strict:
+                raise HdrvoError(message)
+            log.warning("%s; use --strict to make this an error", message)
 
 
 class Y4mSource(FrameSource):
@@ -208,13 +222,17 @@ class Y4mSource(FrameSource):
             self.stream.close()
 
 
-def open_source(path: str | Path, *, skip_bad: bool = False) -> FrameSource:
+def open_source(
+    path: str | Path, *, skip_bad: bool = False, strict: bool = False, timestamps: str = "check"
+) -> FrameSource:
     """Open ``path`` as a frame source, chosen by what it is.
 
     ``-``: y4m on standard input; a folder: a DSO or EuRoC layout if it is one, else the
     images in it (png, jpg, tif, pgm, ppm, bmp); ``.zip``: images in the archive; ``.y4m``:
     a y4m file; ``.mp4``/``.avi``/``.mkv``/``.mov``: a video. ``skip_bad`` skips image files
-    that do not decode instead of stopping.
+    that do not decode instead of stopping; ``strict`` makes a video shorter than its
+    container announces an error, not a warning; ``timestamps`` ("check" or "ignore") is
+    what to do with a layout's timestamp file (see :mod:`hdrvo_cli.frames.layouts`).
     """
     if str(path) == "-":
         if sys.stdin.isatty():
@@ -225,7 +243,7 @@ def open_source(path: str | Path, *, skip_bad: bool = False) -> FrameSource:
         raise HdrvoError(f"input not found: {path}")
     suffix = path.suffix.lower()
     if path.is_dir():
-        layout = detect_layout(path)
+        layout = detect_layout(path, timestamps)
         if layout is None:
             return ImageFilesSource(_FolderFiles(path), "folder", path, skip_bad=skip_bad)
         images = layout.images
@@ -236,7 +254,7 @@ def open_source(path: str | Path, *, skip_bad: bool = False) -> FrameSource:
     if suffix == ".y4m":
         return Y4mSource(open(path, "rb"), path)
     if suffix in VIDEO_EXTENSIONS:
-        return VideoSource(path)
+        return VideoSource(path, strict=strict)
     raise HdrvoError(
         f"unsupported input {path}: give a folder of images, a .zip, a video "
         f"({', '.join(VIDEO_EXTENSIONS)}), a .y4m file or - for y4m on standard input"

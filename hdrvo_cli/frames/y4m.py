@@ -22,7 +22,10 @@ from ..errors import HdrvoError
 from ..imageconv import to_uint
 
 _MAGIC = b"YUV4MPEG2"
-_COLOUR = re.compile(r"^(?:(mono)(16)?|(420|422|444)(?:jpeg|mpeg2|paldv)?(?:p(\d+))?)$")
+_COLOUR = re.compile(r"^(?:(mono)(16)?|(420|422|444)(?:jpeg|mpeg2|paldv)?(?:p(9|1[0-6]))?)$")
+_KNOWN_COLOURS = "mono, mono16, 420/422/444 (jpeg, mpeg2, paldv) and their p9..p16"
+_MAX_SIDE = 1 << 15  # pixels per side; more is a corrupt header, not a camera
+_MAX_LINE = 4096  # bytes in a header or FRAME line
 
 
 @dataclass(frozen=True)
@@ -58,6 +61,10 @@ def parse_header(line: bytes, label: str) -> Y4mHeader:
         width, height = int(fields["W"][0]), int(fields["H"][0])
     except (KeyError, ValueError):
         raise HdrvoError(f"{label}: y4m header lacks a valid width/height") from None
+    if not (0 < width <= _MAX_SIDE and 0 < height <= _MAX_SIDE):
+        raise HdrvoError(
+            f"{label}: y4m header gives a {width}x{height} frame (W and H must be 1..{_MAX_SIDE})"
+        )
     fps = None
     if "F" in fields:
         num, _, den = fields["F"][0].partition(":")
@@ -66,7 +73,9 @@ def parse_header(line: bytes, label: str) -> Y4mHeader:
     colour_tag = fields.get("C", ["420jpeg"])[0]
     match = _COLOUR.match(colour_tag)
     if match is None:
-        raise HdrvoError(f"{label}: unsupported y4m colour space C{colour_tag}")
+        raise HdrvoError(
+            f"{label}: unsupported y4m colour space C{colour_tag} (known: {_KNOWN_COLOURS})"
+        )
     mono, mono16, colour, high = match.groups()
     colour = mono or colour
     bits = 16 if mono16 else int(high or 8)
@@ -106,9 +115,11 @@ def planes_to_image(planes: list[np.ndarray], header: Y4mHeader) -> np.ndarray:
 
 
 def _read_exact(stream: BinaryIO, size: int) -> bytes:
+    """Up to ``size`` bytes (fewer at the end of the stream), read in chunks of at most 1 MiB
+    so a header announcing huge frames cannot allocate more than the stream holds."""
     chunks, remaining = [], size
     while remaining:
-        chunk = stream.read(remaining)
+        chunk = stream.read(min(remaining, 1 << 20))
         if not chunk:
             break
         chunks.append(chunk)
@@ -118,9 +129,11 @@ def _read_exact(stream: BinaryIO, size: int) -> bytes:
 
 def read_header(stream: BinaryIO, label: str) -> Y4mHeader:
     """Read and parse the header line from ``stream``; raise HdrvoError on an empty stream."""
-    line = stream.readline()
+    line = stream.readline(_MAX_LINE)
     if not line:
         raise HdrvoError(f"{label} is empty (expected a y4m stream, e.g. ffmpeg -f yuv4mpegpipe)")
+    if not line.endswith(b"\n"):
+        raise HdrvoError(f"{label}: y4m header line is not terminated (corrupt stream)")
     return parse_header(line.rstrip(b"\n"), label)
 
 
@@ -131,10 +144,10 @@ def read_frames(stream: BinaryIO, header: Y4mHeader, label: str) -> Iterator[np.
     nbytes = sum(h * w for h, w in sizes) * np.dtype(dtype).itemsize
     index = 0
     while True:
-        marker = stream.readline()
+        marker = stream.readline(_MAX_LINE)
         if not marker:
             return
-        if not marker.startswith(b"FRAME"):
+        if not (marker.startswith(b"FRAME") and marker.endswith(b"\n")):
             raise HdrvoError(f"{label}: frame {index} does not start with FRAME (corrupt stream)")
         data = _read_exact(stream, nbytes)
         if len(data) != nbytes:
