@@ -9,7 +9,13 @@ in that span, so a sparse keyframe trajectory is not favoured).
 Tracked: the share of the sequence's frames that fall inside the estimate, i.e. frames whose
 timestamp has an estimated pose within ``max_diff`` or lies between two consecutive
 estimated poses less than ``max_gap`` seconds apart (keyframe trajectories count as tracked
-between keyframes; a gap longer than ``max_gap`` is a loss of tracking).
+between keyframes; a gap longer than ``max_gap`` is a loss of tracking). For a VO that
+writes a pose for every frame it tracks, ``max_gap=0`` counts only frames with a pose.
+
+Straight-line ground truth (a slider): the similarity is then not unique (any rotation about
+the line fits equally well) but the least-squares residual is, and Umeyama's closed form
+attains it, so the ATE is well defined; only the aligned estimate's roll about the line is
+arbitrary (:func:`hdrvo_cli.vo.plots.trajectory_plot` picks its view for that case).
 """
 
 from __future__ import annotations
@@ -79,6 +85,27 @@ def ate(
     return AteResult(rmse, percent, length, len(i_est), scale, aligned, ref)
 
 
+def tracked_mask(
+    frame_times: np.ndarray,
+    estimate_times: np.ndarray,
+    *,
+    max_diff: float = 0.02,
+    max_gap: float = 1.0,
+) -> np.ndarray:
+    """Per frame of ``frame_times`` (N,): covered by the estimate? (N,) bool (module doc)."""
+    frame_times = np.asarray(frame_times, np.float64)
+    est = np.sort(np.asarray(estimate_times, np.float64))
+    if len(est) == 0:
+        return np.zeros(len(frame_times), bool)
+    pos = np.searchsorted(est, frame_times)
+    has_left, has_right = pos > 0, pos < len(est)
+    left = np.where(has_left, est[np.maximum(pos - 1, 0)], -np.inf)
+    right = np.where(has_right, est[np.minimum(pos, len(est) - 1)], np.inf)
+    near = (np.abs(frame_times - left) <= max_diff) | (np.abs(right - frame_times) <= max_diff)
+    inside = has_left & has_right & (right - left <= max_gap)
+    return near | inside
+
+
 def tracked_fraction(
     frame_times: np.ndarray,
     estimate_times: np.ndarray,
@@ -87,19 +114,8 @@ def tracked_fraction(
     max_gap: float = 1.0,
 ) -> float:
     """Share (0..1) of ``frame_times`` covered by the estimate (see the module docstring)."""
-    frame_times = np.asarray(frame_times, np.float64)
-    if len(frame_times) == 0:
-        return 0.0
-    est = np.sort(np.asarray(estimate_times, np.float64))
-    if len(est) == 0:
-        return 0.0
-    pos = np.searchsorted(est, frame_times)
-    has_left, has_right = pos > 0, pos < len(est)
-    left = np.where(has_left, est[np.maximum(pos - 1, 0)], -np.inf)
-    right = np.where(has_right, est[np.minimum(pos, len(est) - 1)], np.inf)
-    near = (np.abs(frame_times - left) <= max_diff) | (np.abs(right - frame_times) <= max_diff)
-    inside = has_left & has_right & (right - left <= max_gap)
-    return float(np.mean(near | inside))
+    mask = tracked_mask(frame_times, estimate_times, max_diff=max_diff, max_gap=max_gap)
+    return float(mask.mean()) if len(mask) else 0.0
 
 
 def evo_ate_rmse(estimate: Trajectory, ground_truth: Trajectory, max_diff: float = 0.02) -> float:

@@ -54,20 +54,27 @@ class Intrinsics:
         )
 
     def dso_camera_txt(self) -> str:
-        """This camera in DSO's ``camera.txt`` format (pinhole or RadTan, no rectification)."""
+        """This camera in DSO's ``camera.txt`` format: pinhole passed through (``none``), or
+        RadTan undistorted to the largest all-valid pinhole image (``crop``; with ``none`` DSO
+        would ignore the distortion)."""
         w, h = self.size or (0, 0)
         k = list(self.dist[:4]) + [0.0] * (4 - len(self.dist[:4]))
         if any(k):
             line1 = f"RadTan {self.fx} {self.fy} {self.cx} {self.cy} " + " ".join(map(str, k))
+            rectify = "crop"
         else:
             line1 = f"{self.fx} {self.fy} {self.cx} {self.cy} 0"
-        return f"{line1}\n{w} {h}\nnone\n{w} {h}\n"
+            rectify = "none"
+        return f"{line1}\n{w} {h}\n{rectify}\n{w} {h}\n"
 
     def orbslam_yaml(self, fps: float) -> str:
         """ORB-SLAM2/3 monocular settings in the classic (pre-1.0) layout that both read:
-        camera block plus the stock ORB extractor and viewer values."""
+        camera block (gray frames, ``Camera.RGB: 0``) plus the stock ORB extractor values
+        (1000 features up to 640x480, 1500 above; scale 1.2, 8 levels, FAST 20/7) and viewer
+        values."""
         k = list(self.dist[:5]) + [0.0] * (5 - len(self.dist[:5]))
         w, h = self.size or (0, 0)
+        features = 1000 if w * h <= 640 * 480 else 1500
         return (
             "%YAML:1.0\n"
             'Camera.type: "PinHole"\n'
@@ -76,8 +83,8 @@ class Intrinsics:
             f"Camera.cx: {self.cx}\nCamera.cy: {self.cy}\n"
             f"Camera.k1: {k[0]}\nCamera.k2: {k[1]}\nCamera.p1: {k[2]}\nCamera.p2: {k[3]}\n"
             f"Camera.k3: {k[4]}\n"
-            f"Camera.fps: {fps:.3f}\nCamera.RGB: 1\n"
-            "ORBextractor.nFeatures: 1000\nORBextractor.scaleFactor: 1.2\n"
+            f"Camera.fps: {fps:.3f}\nCamera.RGB: 0\n"
+            f"ORBextractor.nFeatures: {features}\nORBextractor.scaleFactor: 1.2\n"
             "ORBextractor.nLevels: 8\nORBextractor.iniThFAST: 20\nORBextractor.minThFAST: 7\n"
             "Viewer.KeyFrameSize: 0.05\nViewer.KeyFrameLineWidth: 1\nViewer.GraphLineWidth: 0.9\n"
             "Viewer.PointSize: 2\nViewer.CameraSize: 0.08\nViewer.CameraLineWidth: 3\n"

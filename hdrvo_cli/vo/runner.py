@@ -6,7 +6,7 @@ It is split like a shell line (``shlex``) but not run by a shell. The VO runs wi
 folder as the working directory (DSO and ORB-SLAM write their trajectories there), so
 template words that are existing relative paths (also after ``key=``) are made absolute
 first. stdout and stderr go to ``stdout.txt`` / ``stderr.txt`` in it and ``run.json``
-records the outcome.
+records the outcome (with the command line and the caller's ``info``, e.g. pacing).
 A run that exits non-zero, times out (the whole process group is killed) or leaves no
 readable TUM trajectory is recorded as failed, not raised.
 """
@@ -21,9 +21,10 @@ import shlex
 import signal
 import subprocess
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -213,14 +214,21 @@ def run_vo(
     method: str,
     trial: int = 0,
     timeout: float = 600.0,
+    env: Mapping[str, str] | None = None,
+    info: Mapping[str, Any] | None = None,
 ) -> VoRun:
-    """Run the VO command once on ``vo_input`` with output folder ``out`` (see module doc)."""
-    out = Path(out)
+    """Run the VO command once on ``vo_input`` with output folder ``out`` (see module doc).
+
+    ``env``: variables set for the command on top of this process's environment; ``info``:
+    JSON-ready facts stored under ``"vo"`` in ``run.json``.
+    """
+    out = Path(out).absolute()  # the VO runs in ``out``: every path it gets is absolute
     out.mkdir(parents=True, exist_ok=True)
     traj = out / "trajectory.txt"
     for stale in [traj, *(out / n for n in TRAJECTORY_NAMES)]:
         stale.unlink(missing_ok=True)
-    values: dict[str, Path | str] = {**vo_input.paths, "out": out, "traj": traj, "method": method}
+    inputs = {name: path.absolute() for name, path in vo_input.paths.items()}
+    values: dict[str, Path | str] = {**inputs, "out": out, "traj": traj, "method": method}
     args = _command(template, values)
     run = VoRun(method, trial, out, "ok")
     started = time.monotonic()
@@ -233,6 +241,7 @@ def run_vo(
                 stderr=stderr,
                 stdin=subprocess.DEVNULL,
                 start_new_session=True,
+                env=None if env is None else {**os.environ, **env},
             )
         except OSError as exc:
             run.status, run.message = "failed", f"cannot start {args[0]}: {exc.strerror or exc}"
@@ -248,7 +257,7 @@ def run_vo(
         run.status, run.message = "failed", f"exit status {run.returncode}"
     if run.status == "ok":
         _read_result(run, traj, vo_input.times)
-    record = {**run.record(), "command": args}
+    record = {**run.record(), "command": args, "vo": dict(info or {})}
     atomic_write(out / "run.json", (json.dumps(record, indent=2) + "\n").encode())
     return run
 
@@ -262,6 +271,8 @@ class VoJob:
     out: Path
     method: str
     trial: int
+    env: Mapping[str, str] | None = None
+    info: Mapping[str, Any] | None = None
 
 
 def run_jobs(
@@ -281,6 +292,8 @@ def run_jobs(
             method=job.method,
             trial=job.trial,
             timeout=timeout,
+            env=job.env,
+            info=job.info,
         )
         if on_done is not None:
             on_done(run)
