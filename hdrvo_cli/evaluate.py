@@ -7,16 +7,20 @@ For every sequence (optionally also with photometric degradations, see
    the same source and method reuses it; degraded inputs are cached in ``OUT/inputs/``);
 2. front-end metrics are measured on the enhanced frames (:mod:`hdrvo_cli.vo.frontend`;
    cached in ``<method>.frontend.json`` next to them);
-3. with ``vo_cmd``, the external VO runs ``trials`` times per method (``jobs`` at once) on a
+3. with a VO (``vo="orbslam3"`` or ``"dso"``, see :mod:`hdrvo_cli.vo.systems`, or any
+   ``vo_cmd`` template), the VO runs ``trials`` times per method (``jobs`` at once) on a
    prepared copy in ``OUT/vo/<seq>/<method>/`` and, with ground truth, its trajectory is
    scored: ATE RMSE after Sim(3) alignment in % of the ground-truth path length, and the
    share of frames tracked (:mod:`hdrvo_cli.vo.ate`). Per cell the ATE is the median over
    successful trials and tracked % the median over all trials (a failed run tracks 0 %);
    a cell where no trial produced a trajectory is a failure, shown as "-".
 
-Outputs: ``results.json`` (everything, per-frame inliers included), ``frontend.csv``,
-``vo.csv``, ``table_<metric>.csv`` (methods as columns, sequences as rows) and PNG plots in
-``plots/``: per-frame inliers per method and aligned trajectories (with VO and ground truth).
+Outputs: ``results.json`` (everything, per-frame inliers and per-trial scores included),
+``frontend.csv``, ``vo.csv``, ``table_<metric>.csv`` (methods as columns, sequences as rows)
+and PNG plots in ``plots/``: per sequence the per-frame inliers per method, the middle frame
+as each method enhanced it (``<seq>_frames.png``) and, with VO, the aligned trajectories of
+every method over the ground truth above a tracked/lost timeline per method and trial
+(``<seq>_trajectories.png``; the trajectory of the trial with the median ATE is drawn).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import itertools
 import json
 import logging
 import math
@@ -44,11 +49,12 @@ from .frames.atomic import atomic_write
 from .imageconv import to_uint
 from .lineplot import COLORS, line_plot
 from .progress import progress_bar
-from .vo.ate import ate, tracked_fraction
+from .vo.ate import AteResult, ate, tracked_mask
 from .vo.calib import Intrinsics, find_calibration, sequence_intrinsics
 from .vo.frontend import MAX_CORNERS, MIN_INLIERS, RATIO, frontend_metrics
-from .vo.plots import trajectory_plot
-from .vo.runner import VoInput, VoJob, VoRun, check_template, run_jobs, write_vo_input
+from .vo.plots import contact_sheet, tracking_plot, trajectory_plot
+from .vo.runner import VoInput, VoJob, VoRun, run_jobs, write_vo_input
+from .vo.systems import VoSystem, vo_system
 from .vo.trajectory import find_ground_truth, read_trajectory
 
 log = logging.getLogger("hdrvo")
@@ -85,10 +91,16 @@ class Cell:
     method: str
     frontend: dict[str, float]
     inliers: list[int]
+    sample: Frame | None = dataclasses.field(default=None, repr=False)  # middle frame
     runs: list[VoRun] = dataclasses.field(default_factory=list)
     ate_rmse: float | None = None
     ate_percent: float | None = None
     tracked_percent: float | None = None
+    trial_ate: list[float | None] = dataclasses.field(default_factory=list)  # % per run
+    trial_tracked: list[float] = dataclasses.field(default_factory=list)  # % per run
+    tracked: list[np.ndarray] = dataclasses.field(default_factory=list, repr=False)
+    frame_times: np.ndarray | None = dataclasses.field(default=None, repr=False)
+    plotted_trial: int | None = None  # the run with the median ATE (drawn in the plots)
     aligned: np.ndarray | None = dataclasses.field(default=None, repr=False)
     reference: np.ndarray | None = dataclasses.field(default=None, repr=False)
 
@@ -108,10 +120,14 @@ class Cell:
             "frontend": self.frontend,
             "inliers_per_frame": self.inliers,
             "vo": {
-                "runs": [run.record() for run in self.runs],
+                "runs": [
+                    {**run.record(), "ate_percent": a, "tracked_percent": t}
+                    for run, a, t in zip(self.runs, self.trial_ate, self.trial_tracked, strict=True)
+                ],
                 "ate_rmse": self.ate_rmse,
                 "ate_percent": self.ate_percent,
                 "tracked_percent": self.tracked_percent,
+                "plotted_trial": self.plotted_trial,
             },
         }
 
@@ -124,8 +140,21 @@ class EvaluationReport:
     sequences: list[str]
     methods: list[str]
     cells: dict[tuple[str, str], Cell]
-    vo: bool
+    system: VoSystem | None
     ground_truth: bool
+    trials: int = 1
+
+    @property
+    def vo(self) -> bool:
+        """True when a VO ran."""
+        return self.system is not None
+
+    def note(self) -> str:
+        """The line printed under the tables: how to read them, and which VO ran how."""
+        text = DEFAULT_METRICS_NOTE.format(out=self.out)
+        if self.system is not None:
+            text += f"\n{self.system.note}; median of {self.trials} trial(s) per cell."
+        return text
 
     def metrics(self) -> list[str]:
         """The tables that have numbers: front-end always, VO ones when VO ran."""
@@ -333,34 +362,43 @@ def _vo_input(folder: Path, spec: SequenceSpec, dst: Path, fps: float) -> VoInpu
         return write_vo_input(pairs, dst, _intrinsics(spec, first))
 
 
-def _score(cell: Cell, spec: SequenceSpec, vo_input: VoInput, max_diff: float) -> None:
+def _score(
+    cell: Cell, spec: SequenceSpec, vo_input: VoInput, max_diff: float, every_frame: bool
+) -> None:
+    """Per-trial tracked % and ATE, the cell's medians and the median-ATE trial's alignment
+    (``every_frame``: the VO writes a pose for every frame it tracks; see ``tracked_mask``)."""
     gt = read_trajectory(spec.ground_truth) if spec.ground_truth else None
-    tracked, errors, best = [], [], None
+    max_gap = 0.0 if every_frame else 1.0
+    cell.frame_times = vo_input.times
+    results: list[AteResult | None] = []
     for run in cell.runs:
-        if run.trajectory is None:
-            tracked.append(0.0)
-            continue
-        tracked.append(
-            100.0 * tracked_fraction(vo_input.times, run.trajectory.times, max_diff=max_diff)
-        )
-        if gt is None:
-            continue
-        try:
-            result = ate(run.trajectory, gt, max_diff=max_diff)
-        except HdrvoError as exc:
-            run.status, run.message = "no overlap", str(exc)
-            tracked[-1] = 0.0
-            continue
-        errors.append(result)
-        if best is None:
-            best = result
+        mask = np.zeros(len(vo_input.times), bool)
+        result = None
+        if run.trajectory is not None:
+            mask = tracked_mask(
+                vo_input.times, run.trajectory.times, max_diff=max_diff, max_gap=max_gap
+            )
+            if gt is not None:
+                try:
+                    result = ate(run.trajectory, gt, max_diff=max_diff)
+                except HdrvoError as exc:
+                    run.status, run.message = "no overlap", str(exc)
+                    mask[:] = False
+        cell.tracked.append(mask)
+        results.append(result)
+    cell.trial_tracked = [100.0 * float(m.mean()) if len(m) else 0.0 for m in cell.tracked]
+    cell.trial_ate = [None if r is None else r.rmse_percent for r in results]
     if not any(run.trajectory is not None and run.status == "ok" for run in cell.runs):
         return
-    cell.tracked_percent = float(np.median(tracked))
-    if errors:
+    cell.tracked_percent = float(np.median(cell.trial_tracked))
+    scored = sorted((r.rmse_percent, k) for k, r in enumerate(results) if r is not None)
+    if scored:
+        errors = [r for r in results if r is not None]
         cell.ate_rmse = float(np.median([e.rmse for e in errors]))
         cell.ate_percent = float(np.median([e.rmse_percent for e in errors]))
-        cell.aligned, cell.reference = best.aligned, best.reference
+        cell.plotted_trial = scored[(len(scored) - 1) // 2][1]
+        median_run = results[cell.plotted_trial]
+        cell.aligned, cell.reference = median_run.aligned, median_run.reference
 
 
 def _check_outputs(out: Path, overwrite: bool) -> None:
@@ -427,9 +465,10 @@ def _write_outputs(report: EvaluationReport, extra: dict[str, Any]) -> None:
         [[c.sequence, c.method, *(c.frontend[k] for k in fe_keys)] for c in cells],
     )
     if report.vo:
+        header = ["sequence", "method", "trials", "ok", "ate_rmse", "ate_percent"]
         _write_csv(
             out / "vo.csv",
-            ["sequence", "method", "trials", "ok", "ate_rmse", "ate_percent", "tracked_percent"],
+            [*header, "tracked_percent", "median_seconds"],
             [
                 [
                     c.sequence,
@@ -439,6 +478,7 @@ def _write_outputs(report: EvaluationReport, extra: dict[str, Any]) -> None:
                     c.ate_rmse,
                     c.ate_percent,
                     c.tracked_percent,
+                    round(float(np.median([r.seconds for r in c.runs])), 3),
                 ]
                 for c in cells
             ],
@@ -460,6 +500,12 @@ def _write_outputs(report: EvaluationReport, extra: dict[str, Any]) -> None:
     plots.mkdir(exist_ok=True)
     for seq in report.sequences:
         row = [report.cells[seq, m] for m in report.methods]
+        samples = {c.method: c.sample for c in row if c.sample is not None}
+        if samples:
+            first = next(iter(samples.values()))
+            title = f"{seq}: frame {first.index} ({first.name}) per method"
+            sheet = contact_sheet({m: f.image for m, f in samples.items()}, title=title)
+            _write_png(plots / f"{seq}_frames.png", sheet)
         for start in range(0, len(row), len(COLORS)):
             group = row[start : start + len(COLORS)]
             suffix = "" if len(row) <= len(COLORS) else f"_{start // len(COLORS) + 1}"
@@ -471,14 +517,35 @@ def _write_outputs(report: EvaluationReport, extra: dict[str, Any]) -> None:
                 ylabel="inliers to previous frame",
             )
             _write_png(plots / f"{seq}_inliers{suffix}.png", image)
-            aligned = {c.method: c.aligned for c in group if c.aligned is not None}
-            reference = next((c.reference for c in group if c.reference is not None), None)
-            if aligned and reference is not None:
-                longest = max(group, key=lambda c: -1 if c.reference is None else len(c.reference))
-                image = trajectory_plot(
-                    longest.reference, aligned, title=f"{seq}: aligned trajectories (Sim(3))"
-                )
-                _write_png(plots / f"{seq}_trajectories{suffix}.png", image)
+            if report.vo:
+                _write_png(plots / f"{seq}_trajectories{suffix}.png", _vo_figure(seq, group))
+
+
+def _vo_figure(seq: str, group: Sequence[Cell]) -> np.ndarray:
+    """Aligned trajectories over the ground truth (when any trial was scored) above the
+    tracked/lost timeline of every method and trial: (H, 900, 3) float32 RGB [0, 1]."""
+    width = 900
+    times = next(c.frame_times for c in group if c.frame_times is not None)
+    timeline = tracking_plot(
+        times, {c.method: c.tracked for c in group}, width, title=f"{seq}: tracked frames"
+    )
+    aligned = {c.method: c.aligned for c in group if c.aligned is not None}
+    if not aligned:
+        return timeline
+    longest = max(group, key=lambda c: -1 if c.reference is None else len(c.reference))
+    top = trajectory_plot(
+        longest.reference,
+        aligned,
+        (width, 560),
+        title=f"{seq}: trajectories after Sim(3) alignment (median-ATE trial), top view",
+    )
+    return np.vstack([top, timeline])
+
+
+def _middle_frame(folder: Path) -> Frame | None:
+    """The middle frame of the sequence in ``folder`` (the first when the count is unknown)."""
+    with open_source(folder) as source:
+        return next(itertools.islice(iter(source), (source.count or 0) // 2, None), None)
 
 
 def evaluate(
@@ -489,8 +556,12 @@ def evaluate(
     degradations: Sequence[str] = (),
     recorded: bool = True,
     ground_truth: Sequence[str | Path] = (),
+    vo: str | None = None,
     vo_cmd: str | None = None,
-    trials: int = 1,
+    dso_bin: str | Path | None = None,
+    orb_vocabulary: str | Path | None = None,
+    orb_speed: float = 0.5,
+    trials: int | None = None,
     jobs: int = 1,
     timeout: float = 600.0,
     fps: float = 20.0,
@@ -499,26 +570,32 @@ def evaluate(
     device: str = "auto",
     overwrite: bool = False,
 ) -> EvaluationReport:
-    """Enhance, measure and (with ``vo_cmd``) run VO on every sequence x method.
+    """Enhance, measure and (with ``vo`` or ``vo_cmd``) run VO on every sequence x method.
 
     ``sequences``: anything :func:`hdrvo_cli.frames.open_source` reads (folders, DSO/EuRoC
     layouts, videos); ``degradations``: names from :data:`hdrvo_cli.degrade.DEGRADATIONS`,
     optionally with parameters (``overexposed:gain=24``), added as extra rows
-    (``recorded=False`` drops the as-recorded rows); ``vo_cmd``: a template (see
-    :mod:`hdrvo_cli.vo.runner`); ``fps``: frame rate assumed for sources
+    (``recorded=False`` drops the as-recorded rows); ``vo``: ``"orbslam3"`` (needs
+    ``orb_vocabulary``; frames fed at ``orb_speed`` times real time, 0 = as fast as possible)
+    or ``"dso"`` (``dso_bin``, default ``$HDRVO_DSO_BIN``), see :mod:`hdrvo_cli.vo.systems`;
+    ``vo_cmd``: any other VO as a template (see :mod:`hdrvo_cli.vo.runner`); ``trials``: runs
+    per cell (None: 3 for ORB-SLAM3, else 1); ``fps``: frame rate assumed for sources
     without timestamps; ``max_diff``: timestamp association tolerance in seconds. Methods
-    whose enhancer cannot be created (e.g. a network without weights) raise
-    :class:`HdrvoError` before any work starts, as does an existing ``results.json`` without
-    ``overwrite``.
+    whose enhancer cannot be created (e.g. a network without weights) or a VO that cannot
+    run (missing binary, vocabulary or wheel) raise :class:`HdrvoError` before any work
+    starts, as does an existing ``results.json`` without ``overwrite``.
     """
     out = Path(out)
     models = method_labels(methods)
     if not models:
         raise HdrvoError("no methods given")
-    if trials < 1 or jobs < 1:
+    if (trials is not None and trials < 1) or jobs < 1:
         raise HdrvoError("--trials and --jobs must be at least 1")
-    if vo_cmd is not None:
-        check_template(vo_cmd)
+    system = vo_system(
+        vo, vo_cmd=vo_cmd, dso_bin=dso_bin, orb_vocabulary=orb_vocabulary, orb_speed=orb_speed
+    )
+    if trials is None:
+        trials = 1 if system is None else system.trials
     specs = sequence_specs(
         sequences, ground_truth=ground_truth, degradations=degradations, recorded=recorded
     )
@@ -536,11 +613,12 @@ def evaluate(
             folder = enhanced.folder
             summary, inliers = _frontend(enhanced, spec, f"{spec.name} / {method}")
             cell = cells[spec.name, method] = Cell(spec.name, method, summary, inliers)
-            if vo_cmd is None:
+            cell.sample = _middle_frame(folder)
+            if system is None:
                 continue
             root = out / "vo" / spec.name / method
             vo_input = _vo_input(folder, spec, root / "input", fps)
-            batch = [VoJob(vo_cmd, vo_input, root / f"trial_{k}", method, k) for k in range(trials)]
+            batch = system.jobs(vo_input, root, method, trials)
             queued.append((cell, spec, vo_input, batch))
     if queued:
         all_jobs = [job for *_, batch in queued for job in batch]
@@ -553,14 +631,15 @@ def evaluate(
             )
         for cell, spec, vo_input, batch in queued:
             cell.runs = [next(runs) for _ in batch]
-            _score(cell, spec, vo_input, max_diff)
+            _score(cell, spec, vo_input, max_diff, system.every_frame)
     report = EvaluationReport(
         out,
         [s.name for s in specs],
         list(models),
         cells,
-        vo=vo_cmd is not None,
+        system,
         ground_truth=any(s.ground_truth for s in specs),
+        trials=trials,
     )
     extra = {
         "sequences": [
@@ -574,7 +653,8 @@ def evaluate(
         ],
         "methods": list(models),
         "models": models,
-        "vo_cmd": vo_cmd,
+        "vo": None if system is None else system.record(),
+        "vo_cmd": None if system is None else system.template,
         "trials": trials,
         "min_inliers": MIN_INLIERS,
     }

@@ -63,21 +63,22 @@ def _tick_labels(ticks: Sequence[float]) -> tuple[list[str], int]:
     return [f"{v:.{decimals}f}" for v in scaled], exponent
 
 
-def _text_size(text: str) -> tuple[int, int]:
+def text_size(text: str) -> tuple[int, int]:
+    """Width and height (baseline included) in pixels of ``text`` as :func:`put_text` draws it."""
     (width, height), baseline = cv2.getTextSize(text, _FONT, _SCALE, 1)
     return width, height + baseline
 
 
 def put_text(canvas: np.ndarray, text: str, x: int, y: int) -> None:
     """Draw ``text`` with its top-left corner at (x, y)."""
-    _, height = _text_size(text)
+    _, height = text_size(text)
     baseline = cv2.getTextSize(text, _FONT, _SCALE, 1)[1]
     cv2.putText(canvas, text, (x, y + height - baseline), _FONT, _SCALE, _INK, 1, cv2.LINE_AA)
 
 
 def _put_vertical(canvas: np.ndarray, text: str, x: int, y_center: int) -> None:
     """Draw ``text`` rotated 90 degrees counter-clockwise, left edge at x, centred on y."""
-    width, height = _text_size(text)
+    width, height = text_size(text)
     patch = np.full((height + 2, width + 2, 3), 255, dtype=np.uint8)
     put_text(patch, text, 1, 1)
     patch = cv2.rotate(patch, cv2.ROTATE_90_COUNTERCLOCKWISE)
@@ -117,8 +118,8 @@ def line_plot(
     if exponent:
         ylabel = f"{ylabel} (x 1e{exponent})".strip()
 
-    text_h = _text_size("0")[1]
-    left = 12 + text_h + 8 + max(_text_size(s)[0] for s in y_labels) + 8
+    text_h = text_size("0")[1]
+    left = 12 + text_h + 8 + max(text_size(s)[0] for s in y_labels) + 8
     right, top, bottom = 20, 16 + (text_h + 10 if title else 0), 16 + 2 * text_h + 12
     plot_w, plot_h = width - left - right, height - top - bottom
     if plot_w < 40 or plot_h < 40:
@@ -134,12 +135,12 @@ def line_plot(
         u, v = px(x_low, tick)
         cv2.line(canvas, (left, v), (left + plot_w, v), _GRID, 1)
         cv2.line(canvas, (left - 4, v), (left, v), _INK, 1)
-        w, h = _text_size(label)
+        w, h = text_size(label)
         put_text(canvas, label, left - 8 - w, v - h // 2)
     for tick, label in zip(x_ticks, x_labels, strict=True):
         u, v = px(tick, y_low)
         cv2.line(canvas, (u, top + plot_h), (u, top + plot_h + 4), _INK, 1)
-        w, _ = _text_size(label)
+        w, _ = text_size(label)
         put_text(canvas, label, u - w // 2, top + plot_h + 8)
     cv2.rectangle(canvas, (left, top), (left + plot_w, top + plot_h), _INK, 1)
 
@@ -152,11 +153,11 @@ def line_plot(
             cv2.polylines(canvas, [np.array(points, np.int32)], False, color, 2, cv2.LINE_AA)
         drawn.extend(points)
 
-    put_text(canvas, xlabel, left + (plot_w - _text_size(xlabel)[0]) // 2, height - text_h - 8)
+    put_text(canvas, xlabel, left + (plot_w - text_size(xlabel)[0]) // 2, height - text_h - 8)
     if ylabel:
         _put_vertical(canvas, ylabel, 8, top + plot_h // 2)
     if title:
-        put_text(canvas, title, left + (plot_w - _text_size(title)[0]) // 2, 10)
+        put_text(canvas, title, left + (plot_w - text_size(title)[0]) // 2, 10)
     right, legend_top = _free_corner(
         list(arrays), (left + 8, top + 8, left + plot_w - 8, top + plot_h - 8), drawn
     )
@@ -164,10 +165,10 @@ def line_plot(
     return canvas.astype(np.float32) / np.float32(255.0)
 
 
-def _legend_size(names: Sequence[str]) -> tuple[int, int]:
-    """Width and height of the box :func:`draw_legend` draws for ``names``."""
-    row = _text_size("0")[1] + 6
-    return 8 + 24 + 6 + max(_text_size(n)[0] for n in names) + 8, 6 + row * len(names)
+def legend_size(names: Sequence[str]) -> tuple[int, int]:
+    """Width and height in pixels of the box :func:`draw_legend` draws for ``names``."""
+    row = text_size("0")[1] + 6
+    return 8 + 24 + 6 + max(text_size(n)[0] for n in names) + 8, 6 + row * len(names)
 
 
 def _free_corner(
@@ -175,7 +176,7 @@ def _free_corner(
 ) -> tuple[int, int]:
     """(right, top) of the legend in ``area`` (x0, y0, x1, y1): of its corners and the middles
     of its sides, the place hiding the fewest drawn ``points`` (top-right wins ties)."""
-    box_w, box_h = _legend_size(names)
+    box_w, box_h = legend_size(names)
     xy = np.array(points, dtype=np.int64).reshape(-1, 2)
 
     def hidden(corner: tuple[int, int]) -> int:
@@ -192,9 +193,9 @@ def draw_legend(
     canvas: np.ndarray, names: list[str], right: int, top: int, colors: Sequence = COLORS
 ) -> None:
     """A boxed legend with its top-right corner at (right, top), one ``colors`` entry per name."""
-    text_h = _text_size("0")[1]
+    text_h = text_size("0")[1]
     row = text_h + 6
-    box_w, box_h = _legend_size(names)
+    box_w, box_h = legend_size(names)
     x0 = max(0, right - box_w)
     cv2.rectangle(canvas, (x0, top), (right, top + box_h), (255, 255, 255), -1)
     cv2.rectangle(canvas, (x0, top), (right, top + box_h), _INK, 1)

@@ -9,7 +9,6 @@ from rich.table import Table
 from ..degrade import DEGRADATIONS
 from ..evaluate import (
     DEFAULT_METHODS,
-    DEFAULT_METRICS_NOTE,
     METRICS,
     EvaluationReport,
     best_columns,
@@ -17,6 +16,7 @@ from ..evaluate import (
     format_value,
 )
 from ..progress import log_to_stderr
+from ..vo.systems import DSO_ENV, ORBSLAM3_INSTALL, ORBSLAM3_TRIALS, SYSTEMS
 from .params import device_option
 
 
@@ -43,7 +43,7 @@ def _print_tables(report: EvaluationReport, console: Console) -> None:
                 ),
             )
         console.print(table)
-    console.print(DEFAULT_METRICS_NOTE.format(out=report.out), highlight=False)
+    console.print(report.note(), highlight=False)
 
 
 @click.command("evaluate")
@@ -77,18 +77,44 @@ def _print_tables(report: EvaluationReport, console: Console) -> None:
     help="Ground truth (TUM or EuRoC .csv), one per SEQ in order [default: found next to SEQ].",
 )
 @click.option(
+    "--vo",
+    type=click.Choice(SYSTEMS),
+    default=None,
+    help=f"Run this VO on every cell: orbslam3 (wheel: {ORBSLAM3_INSTALL}; needs "
+    "--orb-vocabulary) or dso (needs --dso-bin).",
+)
+@click.option(
     "--vo-cmd",
     default=None,
     metavar="TEMPLATE",
-    help="External VO command; placeholders {images} {calib} {settings} {times} {times_ns} "
+    help="Any other VO command; placeholders {images} {calib} {settings} {times} {times_ns} "
     "{seq} {out} {traj} {method}.",
+)
+@click.option(
+    "--orb-vocabulary",
+    default=None,
+    metavar="FILE",
+    help="ORB-SLAM3 vocabulary (DBoW2 text, e.g. ORBvoc.txt).",
+)
+@click.option(
+    "--orb-speed",
+    type=click.FloatRange(min=0),
+    default=0.5,
+    show_default=True,
+    metavar="S",
+    help="Feed frames to ORB-SLAM3 at S times real time (0: as fast as possible).",
+)
+@click.option(
+    "--dso-bin",
+    default=None,
+    metavar="PATH",
+    help=f"DSO's dso_dataset binary [default: ${DSO_ENV}].",
 )
 @click.option(
     "--trials",
     type=click.IntRange(min=1),
-    default=1,
-    show_default=True,
-    help="VO runs per sequence and method.",
+    default=None,
+    help=f"VO runs per sequence and method [default: {ORBSLAM3_TRIALS} for orbslam3, else 1].",
 )
 @click.option(
     "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="VO runs in parallel."
