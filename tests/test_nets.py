@@ -13,7 +13,7 @@ from hdrvo_cli.enhancers.registry import create_enhancer
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.nets import NETWORK_NAMES, RECURRENT_NAMES, build_network, run_sequence
 from hdrvo_cli.nets.base import luma
-from hdrvo_cli.nets.enhancer import network_enhancer
+from hdrvo_cli.nets.enhancer import network_enhancer, resolve_device
 from hdrvo_cli.nets.ft_cnn import VGG19_CFG, VGG19Encoder
 from hdrvo_cli.nets.fuse import SubPixelUpConv, inference_copy
 
@@ -170,6 +170,18 @@ def test_precision_and_device_options() -> None:
     if not torch.cuda.is_available():
         with pytest.raises(HdrvoError, match="no CUDA GPU"):
             network_enhancer(net, device="cuda")
+
+
+def test_one_device_resolver_for_inference_and_training(monkeypatch) -> None:
+    from hdrvo_cli.training import loop
+
+    assert loop.resolve_device is resolve_device
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setenv("LOCAL_RANK", "1")  # as under torchrun
+    assert resolve_device("cuda") == resolve_device("auto") == torch.device("cuda:1")
+    assert resolve_device("cpu") == torch.device("cpu")
+    with pytest.raises(HdrvoError, match="unknown device 'tpu'"):
+        resolve_device("tpu")
 
 
 def test_registry_refuses_untrained_names(tmp_path, monkeypatch) -> None:

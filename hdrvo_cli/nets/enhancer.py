@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 from pathlib import Path
 
 import numpy as np
@@ -19,13 +20,16 @@ DEVICES = ("cpu", "cuda", "auto")
 
 
 def resolve_device(device: str) -> torch.device:
-    """``cpu``, ``cuda`` (refused without a GPU) or ``auto`` (cuda when available)."""
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    """``cpu``, ``cuda`` (refused without a GPU) or ``auto`` (cuda when available); on CUDA
+    under torchrun each process takes the GPU of its ``LOCAL_RANK``."""
     if device not in DEVICES:
         raise HdrvoError(f"unknown device '{device}'; choose one of {', '.join(DEVICES)}")
-    if device == "cuda" and not torch.cuda.is_available():
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    elif device == "cuda" and not torch.cuda.is_available():
         raise HdrvoError("--device cuda: no CUDA GPU available (use cpu or auto)")
+    if device == "cuda" and "LOCAL_RANK" in os.environ:
+        return torch.device(f"cuda:{os.environ['LOCAL_RANK']}")
     return torch.device(device)
 
 

@@ -48,6 +48,7 @@ from torch import nn
 
 from ..errors import HdrvoError
 from ..frames.atomic import atomic_path, atomic_write
+from ..nets.enhancer import resolve_device
 from ..progress import progress_bar, stderr_console
 from .dataset import SampleSet, manifest_path, read_manifest, select, split_scenes
 from .losses import LOG_EPSILON, invariance_loss, log_rmse, recurrent_loss
@@ -212,17 +213,6 @@ def _distributed(device: torch.device) -> tuple[int, int]:
     if not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
     return dist.get_rank(), dist.get_world_size()
-
-
-def resolve_device(device: str) -> torch.device:
-    """``cpu``, ``cuda`` or ``auto`` (see :func:`hdrvo_cli.nets.enhancer.resolve_device`);
-    under torchrun each process takes the GPU of its ``LOCAL_RANK``."""
-    from ..nets.enhancer import resolve_device as resolve
-
-    resolved = resolve(device)
-    if resolved.type == "cuda" and "LOCAL_RANK" in os.environ:
-        return torch.device(f"cuda:{os.environ['LOCAL_RANK']}")
-    return resolved
 
 
 class _Stage:
