@@ -1,4 +1,5 @@
-"""``hdrvo train``: train a network on an ``hdrvo augment`` set through the paper's stages."""
+"""``hdrvo train``: train a network on an ``hdrvo augment`` set through the paper's stages,
+or tone-net on a folder of well-exposed images."""
 
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.command("train")
 @click.argument("data", type=click.Path(exists=True, path_type=Path))
 @click.option("--model", "-m", required=True,
-              type=click.Choice(["small-cnn", "small-lstm", "ft-cnn", "ft-lstm"]),
+              type=click.Choice(["small-cnn", "small-lstm", "ft-cnn", "ft-lstm", "tone-net"]),
               help="Network to train.")
 @click.option("--stage", "stage", type=click.Choice(["pretrain", "invariance", "recurrent"]),
               help="Run one stage.")
@@ -47,9 +48,13 @@ def _crop(text: str | None) -> tuple[int, int] | None:
               help="ft-*: torchvision vgg19 .pth for the encoder (first 8 convs frozen).")
 @click.option("--epochs", default="10", show_default=True,
               help="Epochs per stage: N, or one N per stage (e.g. 20,10,10).")
-@click.option("--batch-size", default=8, show_default=True, type=click.IntRange(1))
-@click.option("--lr", default=1e-4, show_default=True, type=click.FloatRange(0, min_open=True),
-              help="Adam learning rate (the paper's).")
+@click.option("--batch-size", default=8, show_default=True, type=click.IntRange(1),
+              help="Samples per step (tone-net: crops, each captured twice).")
+@click.option("--lr", type=click.FloatRange(0, min_open=True),
+              help="Adam learning rate [default: 1e-4, the paper's; tone-net: 2e-3 peak of a "
+                   "one-cycle schedule].")
+@click.option("--steps", default=16000, show_default=True, type=click.IntRange(1),
+              help="tone-net: training steps.")
 @click.option("--steps-per-epoch", type=click.IntRange(1),
               help="Batches per epoch and process (default: one pass over the samples).")
 @click.option("--val-fraction", default=0.1, show_default=True, type=click.FloatRange(0, 1),
@@ -69,26 +74,35 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--overwrite", is_flag=True, help="Discard an earlier run in OUT.")
 def command(data: Path, model: str, stage: str | None, stages: str | None, out: Path,
             init: Path | None, init_vgg19: Path | None, epochs: str, batch_size: int,
-            lr: float, steps_per_epoch: int | None, val_fraction: float, val_samples: int,
+            lr: float | None, steps: int, steps_per_epoch: int | None, val_fraction: float,
+            val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
-    """Train MODEL on the augment set DATA (a folder with manifest.jsonl).
+    """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
+    every image under DATA (well-exposed frames), captured anew under random lighting.
 
-    Runs under torchrun for DistributedDataParallel (gloo on CPU, nccl on CUDA).
+    Runs under torchrun for DistributedDataParallel (gloo on CPU, nccl on CUDA; not tone-net).
     """
     import torch
 
+    if threads:
+        torch.set_num_threads(threads)
+    if model == "tone-net":
+        from ..tone.train import ToneOptions, train_tone
+
+        options = ToneOptions(steps=steps, pairs=batch_size, lr=lr or ToneOptions.lr, seed=seed)
+        weights = train_tone(data, out, options, resume=resume, overwrite=overwrite)
+        click.echo(f"tone-net: {weights} ({steps} steps)")
+        return
     from ..training.loop import StageOptions, train
 
     if stage and stages:
         raise HdrvoError("give --stage or --stages, not both")
     names = [stage] if stage else (stages or "all").split(",")
-    if threads:
-        torch.set_num_threads(threads)
     network = {"init_vgg19": str(init_vgg19)} if init_vgg19 else {}
     if init_vgg19 and not model.startswith("ft-"):
         raise HdrvoError("--init-vgg19 applies to ft-cnn and ft-lstm only")
-    options = StageOptions(epochs=_ints(epochs, "--epochs"), batch_size=batch_size, lr=lr,
+    options = StageOptions(epochs=_ints(epochs, "--epochs"), batch_size=batch_size, lr=lr or 1e-4,
                            steps_per_epoch=steps_per_epoch, val_fraction=val_fraction,
                            val_samples=val_samples, seed=seed, crop=_crop(crop),
                            set_name=set_name, ssim_weight=ssim_weight, network=network)

@@ -39,10 +39,12 @@ _FACTORIES: dict[str, str] = {
     "small-lstm": "nets.enhancer:network_enhancer",
     "ft-cnn": "nets.enhancer:network_enhancer",
     "ft-lstm": "nets.enhancer:network_enhancer",
+    "tone-net": "tone.enhancer:tone_enhancer",
 }
 # factory for a path to a weights file
 _PATH_FACTORY = "nets.enhancer:network_enhancer"
-_WEIGHT_SUFFIXES = (".pt", ".pth")
+_NPZ_FACTORY = "tone.enhancer:tone_enhancer"  # tone-net weights are NumPy .npz files
+_WEIGHT_SUFFIXES = (".pt", ".pth", ".npz")
 
 
 def register_enhancer(name: str, factory: str | Callable[..., Enhancer]) -> None:
@@ -71,13 +73,14 @@ def create_enhancer(model: str, **options) -> Enhancer:
     """
     if model in _FACTORIES:
         factory = _resolve(_FACTORIES[model])
-        if _FACTORIES[model] == _PATH_FACTORY:
+        if _FACTORIES[model] in (_PATH_FACTORY, _NPZ_FACTORY):
             return factory(model, **options)
         return factory(**options)
     if model.endswith(_WEIGHT_SUFFIXES) or Path(model).is_file():
         if not Path(model).is_file():
             raise HdrvoError(f"weights file not found: {model}")
-        return _resolve(_PATH_FACTORY)(model, **options)
+        factory = _NPZ_FACTORY if model.endswith(".npz") else _PATH_FACTORY
+        return _resolve(factory)(model, **options)
     raise HdrvoError(
         f"unknown model '{model}'; choose one of {', '.join(_FACTORIES)} or a weights file path"
     )

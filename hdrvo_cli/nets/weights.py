@@ -16,7 +16,6 @@ A name without a trained file is refused; random weights are never used silently
 from __future__ import annotations
 
 import json
-import os
 import pickle
 from datetime import datetime, timezone
 from pathlib import Path
@@ -26,18 +25,10 @@ import torch
 from .. import __version__
 from ..errors import HdrvoError
 from ..frames.atomic import atomic_path
+from ..modelfiles import models_dir
 from . import NETWORK_NAMES, EnhancementNet, build_network
 
 FORMAT = "hdrvo-weights/1"
-MODELS_ENV = "HDRVO_MODELS_DIR"
-
-
-def models_dir() -> Path:
-    """Where named weights live: ``$HDRVO_MODELS_DIR`` or the package's ``weights/`` folder."""
-    override = os.environ.get(MODELS_ENV)
-    if override:
-        return Path(override)
-    return (Path(__file__).resolve().parent.parent / "weights").resolve()
 
 
 def weights_path(name: str) -> Path:

@@ -1,0 +1,17 @@
+"""Where named weights files live (no torch import, so NumPy-only models can use it)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+MODELS_ENV = "HDRVO_MODELS_DIR"
+
+
+def models_dir() -> Path:
+    """``$HDRVO_MODELS_DIR``, else the package's ``weights/`` folder (the repository's
+    top-level ``models/``, shipped in the wheel as package data ``hdrvo_cli/weights``)."""
+    override = os.environ.get(MODELS_ENV)
+    if override:
+        return Path(override)
+    return (Path(__file__).resolve().parent / "weights").resolve()

@@ -1,0 +1,64 @@
+"""tone-net as a streaming :class:`Enhancer` (NumPy and OpenCV only: starts in well under
+a second, no torch import)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..enhancers.registry import Enhancer
+from ..errors import HdrvoError
+from ..modelfiles import models_dir
+from .curve import apply_curve, coefficients, low_view
+from .weights import load_weights
+
+NAME = "tone-net"
+SMOOTHING = 0.5  # share of a new frame's coefficients in the running grid
+
+
+class ToneEnhancer(Enhancer):
+    """``__call__(image)``: ``(H, W)`` float32 [0, 1] -> ``(H, W)`` float32 in (0, 1).
+
+    The recurrent state is the coefficient grid, an exponential moving average of each
+    frame's prediction (``smoothing`` = weight of the new one; 1 = no memory). It is a
+    convex combination of fresh predictions, so it cannot drift away from them; it restarts
+    on :meth:`reset` (the caller resets on a resolution change and ``--reset-every``).
+    """
+
+    name = NAME
+    recurrent = True
+
+    def __init__(self, params: dict[str, np.ndarray], card: dict | None = None,
+                 smoothing: float = SMOOTHING) -> None:
+        if not 0.0 < smoothing <= 1.0:
+            raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {smoothing}")
+        self.params, self.card, self.smoothing = params, card or {}, smoothing
+        self._grid: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._grid = None
+
+    def grid(self, image: np.ndarray) -> np.ndarray:
+        """Advance the state with ``image`` and return the grid applied to it."""
+        fresh = coefficients(self.params, low_view(image))
+        if self._grid is None:
+            self._grid = fresh
+        else:
+            self._grid += self.smoothing * (fresh - self._grid)
+        return self._grid
+
+    def __call__(self, image: np.ndarray) -> np.ndarray:
+        if image.ndim != 2:
+            raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
+        return apply_curve(image, self.grid(image))
+
+
+def tone_enhancer(model: str | Path = NAME, **_) -> ToneEnhancer:
+    """Registry factory: the shipped ``tone-net`` or a ``.npz`` weights path. Options meant
+    for the torch networks (device, precision, threads) do not apply and are ignored."""
+    path = models_dir() / f"{NAME}.npz" if str(model) == NAME else Path(model)
+    if str(model) == NAME and not path.is_file():
+        raise HdrvoError(f"no trained weights for '{NAME}' yet: {path} not found")
+    params, card = load_weights(path)
+    return ToneEnhancer(params, card)

@@ -1,0 +1,169 @@
+"""Train tone-net (``hdrvo train DATA --model tone-net``): on-the-fly captures of clean
+images (:mod:`hdrvo_cli.tone.data`), Adam, bf16 autocast on CPU, resumable checkpoints.
+
+Loss per batch, for captures ``y_a, y_b`` of the same crops and their target ``t``::
+
+    L1(y, t) + grad_weight * L1(d(y), d(t)) + invariance_weight * L1(y_a, y_b)
+    + smooth_weight * TV(grid)
+
+with ``d`` the horizontal and vertical differences (local contrast and corners as the
+target has them, no amplified noise) and TV the total variation of the coefficient grid
+(smooth curves change slowly as the camera moves).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..errors import HdrvoError
+from ..frames.atomic import atomic_path, atomic_write
+from ..progress import progress_bar
+from .data import collect_images, training_batch
+from .model import ToneNet
+from .weights import save_weights
+
+log = logging.getLogger("hdrvo")
+
+
+@dataclasses.dataclass(frozen=True)
+class ToneOptions:
+    """Training settings (recorded in the checkpoint and the model card)."""
+
+    steps: int = 16000
+    pairs: int = 8
+    lr: float = 2e-3
+    width: int = 16
+    grad_weight: float = 1.0
+    invariance_weight: float = 0.5
+    smooth_weight: float = 0.02
+    seed: int = 0
+    save_every: int = 500
+    bf16: bool = False  # autocast gains nothing here: the cost is full-resolution elementwise
+
+
+def _diffs(y: torch.Tensor) -> torch.Tensor:
+    return torch.cat([(y[..., :, 1:] - y[..., :, :-1]).flatten(1),
+                      (y[..., 1:, :] - y[..., :-1, :]).flatten(1)], 1)
+
+
+def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
+              options: ToneOptions) -> tuple[torch.Tensor, dict[str, float]]:
+    """The loss above for ``inputs`` ``(2P, 1, h, w)`` and ``targets`` ``(P, 1, h, w)``."""
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=options.bf16):
+        y, grid = net(inputs)
+    y = y.float()
+    pairs = targets.shape[0]
+    both = torch.cat([targets, targets])
+    fit = F.l1_loss(y, both)
+    grad = F.l1_loss(_diffs(y), _diffs(both))
+    invariance = F.l1_loss(y[:pairs], y[pairs:])
+    smooth = (grid[..., 1:, :] - grid[..., :-1, :]).abs().mean() + \
+        (grid[..., :, 1:] - grid[..., :, :-1]).abs().mean()
+    total = fit + options.grad_weight * grad + options.invariance_weight * invariance + \
+        options.smooth_weight * smooth
+    parts = {"loss": total.item(), "fit": fit.item(), "grad": grad.item(),
+             "invariance": invariance.item(), "smooth": smooth.item()}
+    return total, parts
+
+
+def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple[torch.Tensor, ...]:
+    rng, gen = np.random.default_rng((options.seed, 1)), torch.Generator().manual_seed(1)
+    return training_batch(images, 32, rng, gen)
+
+
+def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
+               resume: bool = False, overwrite: bool = False) -> Path:
+    """Train on the images under ``data``; writes ``out/checkpoint.pt``, ``out/log.csv`` and
+    the weights ``out/tone-net.npz`` (also every ``save_every`` steps). Returns the weights.
+
+    Every 10th image (sorted order) is held out for validation.
+    """
+    out = Path(out)
+    checkpoint = out / "checkpoint.pt"
+    if out.exists() and any(out.iterdir()) and not (resume or overwrite):
+        raise HdrvoError(f"{out} is not empty; pass --resume to continue or --overwrite")
+    if resume and not checkpoint.is_file():
+        raise HdrvoError(f"--resume: no checkpoint in {out}")
+    out.mkdir(parents=True, exist_ok=True)
+    images = collect_images(data)
+    val_images = images[::10]
+    train_images = [im for i, im in enumerate(images) if i % 10] or images
+    val_inputs, val_targets = _validation(val_images, options)
+    torch.manual_seed(options.seed)
+    net = ToneNet(options.width)
+    opt = torch.optim.Adam(net.parameters(), lr=options.lr)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, options.lr, total_steps=options.steps,
+                                                pct_start=0.05)
+    step, history, seconds = 0, [], 0.0
+    rng, gen = np.random.default_rng(options.seed), torch.Generator().manual_seed(options.seed)
+    if resume:
+        state = torch.load(checkpoint, weights_only=False)
+        if state["options"] != dataclasses.asdict(options):
+            raise HdrvoError(f"--resume: {checkpoint} was made with other options "
+                             f"{state['options']}")
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        step, history, seconds = state["step"], state["history"], state["seconds"]
+        rng.bit_generator.state = state["numpy_rng"]
+        gen.set_state(state["torch_rng"])
+    card = {"training_data": str(data), "images": len(images), "options":
+            dataclasses.asdict(options)}
+
+    def save() -> Path:
+        card.update(steps=step, samples=2 * step * options.pairs, seconds=round(seconds, 1),
+                    validation=history[-1] if history else None)
+        weights = save_weights(out / "tone-net.npz", net, card)
+        payload = {"model": net.state_dict(), "optimizer": opt.state_dict(),
+                   "scheduler": sched.state_dict(), "step": step, "history": history,
+                   "seconds": seconds, "numpy_rng": rng.bit_generator.state,
+                   "torch_rng": gen.get_state(), "options": dataclasses.asdict(options)}
+        with atomic_path(checkpoint) as tmp:
+            torch.save(payload, tmp)
+        _write_log(out / "log.csv", history)
+        return weights
+
+    with progress_bar(unit="steps/s") as bar:
+        task = bar.add_task("tone-net", total=options.steps, completed=step)
+        while step < options.steps:
+            started = time.perf_counter()
+            inputs, targets = training_batch(train_images, options.pairs, rng, gen)
+            loss, parts = tone_loss(net, inputs, targets, options)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            step += 1
+            seconds += time.perf_counter() - started
+            bar.advance(task)
+            if step % options.save_every == 0 or step == options.steps:
+                with torch.no_grad():
+                    _, val = tone_loss(net, val_inputs, val_targets, options)
+                history.append({"step": step, "samples_per_s": round(
+                    2 * step * options.pairs / max(seconds, 1e-9), 1),
+                    **{f"train_{k}": round(v, 5) for k, v in parts.items()},
+                    **{f"val_{k}": round(v, 5) for k, v in val.items()}})
+                log.info("tone-net step %d: %s", step, json.dumps(history[-1]))
+                weights = save()
+    return weights
+
+
+def _write_log(path: Path, history: list[dict]) -> None:
+    if not history:
+        return
+    import io
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(history[-1]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(history)
+    atomic_write(path, buffer.getvalue().encode())

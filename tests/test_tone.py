@@ -1,0 +1,182 @@
+"""tone-net: NumPy inference against the torch model, the curve's guarantees, weights files,
+the streaming state, training (resume is bit-identical) and the shipped weights."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from hdrvo_cli.cli import main
+from hdrvo_cli.degrade import degrade_image
+from hdrvo_cli.errors import HdrvoError
+from hdrvo_cli.modelfiles import models_dir
+from hdrvo_cli.tone import train as tone_train
+from hdrvo_cli.tone.curve import LOW_H, LOW_W, apply_curve, coefficients, low_view
+from hdrvo_cli.tone.enhancer import ToneEnhancer, tone_enhancer
+from hdrvo_cli.tone.model import ToneNet
+from hdrvo_cli.tone.train import ToneOptions, train_tone
+from hdrvo_cli.tone.weights import load_weights, save_weights
+
+SHIPPED = models_dir() / "tone-net.npz"
+
+
+def _random_net(seed: int = 0) -> ToneNet:
+    torch.manual_seed(seed)
+    net = ToneNet()
+    with torch.no_grad():  # a non-trivial grid: spread the head's outputs
+        net.head.weight.normal_(0, 0.3)
+    return net
+
+
+@pytest.mark.parametrize("shape", [(192, 256), (480, 752), (180, 240)])
+def test_numpy_inference_matches_the_torch_model(shape):
+    net = _random_net()
+    image = np.random.default_rng(1).random(shape, dtype=np.float32)
+    view = low_view(image)
+    with torch.no_grad():
+        grid = net.grid(torch.from_numpy(view[:1])[None])[0].numpy()
+        y_torch, _ = net(torch.from_numpy(image)[None, None])
+    ours = coefficients(net.arrays(), view)
+    assert ours.shape == (2, LOW_H // 4, LOW_W // 4)
+    np.testing.assert_allclose(ours, grid, atol=2e-5)
+    if shape[0] % LOW_H == 0 and shape[1] % LOW_W == 0:  # torch's pooling == INTER_AREA here
+        np.testing.assert_allclose(apply_curve(image, ours), y_torch[0, 0].numpy(), atol=2e-5)
+
+
+def test_curve_is_monotone_and_keeps_every_edge():
+    grid = coefficients(_random_net(3).arrays(), low_view(np.full((96, 128), 0.3, np.float32)))
+    ramp = np.tile(np.linspace(0, 1, 128, dtype=np.float32), (96, 1))
+    out = apply_curve(ramp, grid)
+    assert np.all(np.diff(out, axis=1) > 0)  # strictly increasing along every row
+    assert out.min() > 0 and out.max() < 1
+    step = np.zeros((96, 128), np.float32)
+    step[:, 64:] = 0.5
+    edge = apply_curve(step, grid)
+    assert np.all(edge[:, 64] - edge[:, 63] > 0.05)  # no blur: the step stays one pixel wide
+    assert np.abs(np.diff(edge[:, :63], axis=1)).max() < 0.02
+
+
+def test_weights_round_trip_and_bad_files(tmp_path):
+    net = _random_net()
+    path = save_weights(tmp_path / "t.npz", net, {"note": "test"})
+    params, card = load_weights(path)
+    assert card["architecture"] == "tone-net" and card["note"] == "test"
+    for key, value in net.arrays().items():
+        np.testing.assert_array_equal(params[key], value)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    np.savez(tmp_path / "nocard.npz", a=np.zeros(3))
+    np.savez(tmp_path / "pickled.npz", card=np.array([{"x": 1}], dtype=object))
+    arrays = {**net.arrays(), "card": np.array('{"format": "hdrvo-tone/1"}')}
+    arrays.pop("head.bias")
+    np.savez(tmp_path / "short.npz", **arrays)
+    for name in ("junk", "nocard", "pickled", "short", "missing"):
+        with pytest.raises(HdrvoError):
+            load_weights(tmp_path / f"{name}.npz")
+
+
+def test_enhance_with_a_bad_npz_is_one_line(tmp_path, euroc_dir):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"PK\x03\x04 broken")
+    result = CliRunner().invoke(main, ["enhance", str(euroc_dir / "cam0" / "data"),
+                                       str(tmp_path / "out"), "-m", str(bad)])
+    assert result.exit_code == 2 and "cannot read weights file" in result.output
+
+
+def test_streaming_state_is_a_moving_average_that_resets():
+    enhancer = ToneEnhancer(_random_net().arrays(), smoothing=0.5)
+    dark = np.full((96, 128), 0.05, np.float32)
+    bright = np.full((96, 128), 0.6, np.float32)
+    fresh_dark = coefficients(enhancer.params, low_view(dark))
+    fresh_bright = coefficients(enhancer.params, low_view(bright))
+    np.testing.assert_allclose(enhancer.grid(dark), fresh_dark)
+    np.testing.assert_allclose(enhancer.grid(bright), (fresh_dark + fresh_bright) / 2, atol=1e-6)
+    for _ in range(30):
+        grid = enhancer.grid(bright)
+    np.testing.assert_allclose(grid, fresh_bright, atol=1e-6)  # converges to fresh: no drift
+    enhancer.reset()
+    np.testing.assert_allclose(enhancer.grid(dark), fresh_dark)
+    with pytest.raises(HdrvoError):
+        ToneEnhancer(enhancer.params, smoothing=0.0)
+
+
+def test_inference_does_not_import_torch():
+    code = ("import sys, numpy as np; from hdrvo_cli.enhancers.registry import create_enhancer; "
+            "e = create_enhancer(sys.argv[1]); e(np.zeros((64, 64), np.float32)); "
+            "print('torch' in sys.modules)")
+    if not SHIPPED.is_file():
+        pytest.skip(f"no shipped tone-net weights at {SHIPPED}")
+    out = subprocess.run([sys.executable, "-c", code, "tone-net"], capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+@pytest.fixture
+def clean_images(tmp_path, euroc_dir) -> Path:
+    folder = tmp_path / "clean"
+    folder.mkdir()
+    for path in sorted((euroc_dir / "cam0" / "data").glob("*.png"))[:: 30]:
+        (folder / path.name).write_bytes(path.read_bytes())
+    return folder
+
+
+def test_training_runs_and_resume_is_bit_identical(tmp_path, clean_images, monkeypatch):
+    options = ToneOptions(steps=4, pairs=2, save_every=2)
+    straight = train_tone(clean_images, tmp_path / "a", options)
+    calls = {"n": 0}
+    real_loss = tone_train.tone_loss
+
+    def dies_after_two_steps(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 4:  # steps 1, 2, the step-2 validation, then step 3 dies
+            raise KeyboardInterrupt
+        return real_loss(*args, **kwargs)
+
+    monkeypatch.setattr(tone_train, "tone_loss", dies_after_two_steps)
+    with pytest.raises(KeyboardInterrupt):
+        train_tone(clean_images, tmp_path / "b", options)
+    monkeypatch.setattr(tone_train, "tone_loss", real_loss)
+    with pytest.raises(HdrvoError, match="not empty"):
+        train_tone(clean_images, tmp_path / "b", options)
+    resumed = train_tone(clean_images, tmp_path / "b", options, resume=True)
+    a, card = load_weights(straight)
+    b, _ = load_weights(resumed)
+    assert card["steps"] == 4 and card["samples"] == 16
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key])
+    assert (tmp_path / "b" / "log.csv").read_text().count("\n") == 3  # header + 2 rows
+
+
+def test_train_command_trains_tone_net(tmp_path, clean_images):
+    out = tmp_path / "run"
+    args = ["train", str(clean_images), "-m", "tone-net", "-o", str(out), "--steps", "2",
+            "--batch-size", "2"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    enhancer = tone_enhancer(str(out / "tone-net.npz"))
+    assert enhancer(np.full((60, 80), 0.2, np.float32)).shape == (60, 80)
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")
+def test_shipped_weights_brighten_the_dark_and_keep_detail(euroc_dir):
+    path = sorted((euroc_dir / "cam0" / "data").glob("*.png"))[40]
+    clean = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE).astype(np.float32) / 255
+    enhancer = tone_enhancer()
+    for factor in (0.05, 0.2):
+        dark = degrade_image(clean, "dark", index=0, count=1, factor=factor)
+        enhancer.reset()
+        out = enhancer(dark)
+        assert 0.3 < out.mean() < 0.7, factor
+        gx = cv2.Sobel(out, cv2.CV_32F, 1, 0)
+        assert np.mean(gx**2) > 4 * np.mean(cv2.Sobel(dark, cv2.CV_32F, 1, 0) ** 2)
+    enhancer.reset()
+    first = enhancer(clean)
+    for _ in range(5):  # a static camera under constant light: the output stays put
+        again = enhancer(clean)
+    assert abs(float(again.mean() - first.mean())) * 255 < 0.5
