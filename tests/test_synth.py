@@ -167,8 +167,8 @@ def test_llvm_variants_fall_back_to_scalar_with_one_warning(monkeypatch, caplog)
         assert fallback("llvm_ad_spectral", available) == "scalar_spectral"
         assert fallback("cuda_ad_rgb", available) == "cuda_ad_rgb"  # not LLVM: untouched
     assert [r.getMessage() for r in caplog.records] == [
-        "LLVM is broken here; rendering with scalar_rgb instead (about 3x slower)",
-        "LLVM is broken here; rendering with scalar_spectral instead (about 3x slower)"]
+        "LLVM is broken here; rendering with scalar_rgb instead (2-3x slower)",
+        "LLVM is broken here; rendering with scalar_spectral instead (2-3x slower)"]
 
 
 def test_test_sequences_layout_ground_truth_and_held_out_split(tmp_path):

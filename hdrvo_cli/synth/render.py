@@ -63,7 +63,7 @@ def _usable_variant(variant: str, available: tuple[str, ...]) -> str:
         return variant
     twin = variant.replace("llvm_ad_", "scalar_")
     fallback = twin if twin in available else "scalar_rgb"
-    log.warning("%s; rendering with %s instead (about 3x slower)", problem, fallback)
+    log.warning("%s; rendering with %s instead (2-3x slower)", problem, fallback)
     return fallback
 
 
