@@ -7,9 +7,12 @@ ground-truth positions at the frame times, maps them into an arbitrary frame and
 
     python fake_vo.py --times T --gt GT --out TRAJ --method M
         [--fail M1,M2] [--hang M3] [--partial M4] [--noise 0.005] [--scale 0.3]
+    python fake_vo.py --gt GT files=IMAGES calib=CAMERA [mode=1 ...] [kfonly=0|1]
 
 ``--fail``: exit with status 3 and a message on stderr; ``--hang``: sleep for an hour (for
-timeout tests); ``--partial``: track only the first half of the frames.
+timeout tests); ``--partial``: track only the first half of the frames. The second form acts
+like DSO's ``dso_dataset``: times from ``times.txt`` next to IMAGES, ``result.txt`` written in
+the working directory, every frame with ``kfonly=0`` and every 5th (keyframes) otherwise.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import argparse
 import sys
 import time
 import zlib
+from pathlib import Path
 
 import numpy as np
 
@@ -32,18 +36,23 @@ def _load(path: str, columns: int) -> np.ndarray:
 
 
 def main() -> int:
+    dso = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a and not a.startswith("-"))
     parser = argparse.ArgumentParser()
-    parser.add_argument("--times", required=True)
+    parser.add_argument("--times", default=str(Path(dso.get("files", ".")).parent / "times.txt"))
     parser.add_argument("--gt", required=True)
-    parser.add_argument("--out", required=True)
+    parser.add_argument("--out", default="result.txt")
     parser.add_argument("--method", default="")
     parser.add_argument("--fail", default="")
     parser.add_argument("--hang", default="")
     parser.add_argument("--partial", default="")
     parser.add_argument("--noise", type=float, default=0.005)
     parser.add_argument("--scale", type=float, default=0.3)
-    args = parser.parse_args()
+    args = parser.parse_args([a for a in sys.argv[1:] if a.split("=", 1)[0] not in dso])
+    if dso and not Path(dso["calib"]).is_file():
+        print(f"fake DSO: no calibration {dso['calib']}", file=sys.stderr)
+        return 1
     print(f"fake VO for method {args.method!r}")
+
     def listed(names: str) -> bool:
         return args.method in {n for n in names.split(",") if n}
 
@@ -56,6 +65,8 @@ def main() -> int:
     gt = _load(args.gt, 8)
     if listed(args.partial):
         times = times[: len(times) // 2]
+    if dso and dso.get("kfonly", "1") != "0":
+        times = times[::5]
     positions = np.stack([np.interp(times, gt[:, 0], gt[:, k]) for k in (1, 2, 3)], axis=1)
     rng = np.random.default_rng(zlib.crc32(args.method.encode()))
     angle = 0.7

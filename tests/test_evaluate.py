@@ -1,10 +1,12 @@
 """``hdrvo evaluate`` end to end on a tiny real sequence, with a fake VO that succeeds, fails,
-hangs and loses track."""
+hangs and loses track, the DSO preset (with a fake dso_dataset) and real ORB-SLAM3."""
 
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -81,8 +83,8 @@ def test_evaluate_end_to_end_with_failing_and_hanging_vo(tiny_slider, tmp_path):
     assert table[0] == ["sequence", "none", "ghe", "clahe", "normalize"]
     assert table[1][2] == "" and table[1][3] == "" and float(table[1][1]) > 0
     assert (out / "frontend.csv").is_file() and (out / "vo.csv").is_file()
-    for png in ("slider_tiny_inliers.png", "slider_tiny_trajectories.png"):
-        assert (out / "plots" / png).stat().st_size > 1000
+    for png in ("inliers", "trajectories", "frames"):
+        assert (out / "plots" / f"slider_tiny_{png}.png").stat().st_size > 1000
     vo_input = out / "vo" / "slider_tiny" / "none" / "input"
     assert len(list((vo_input / "images").iterdir())) == 14
     assert (vo_input / "camera.txt").read_text().startswith("RadTan 335.41")
@@ -171,3 +173,70 @@ def test_a_weights_file_is_a_method_labelled_by_its_stem(tiny_slider, tmp_path):
     assert len(list(enhanced.glob("*.png"))) == 14
     recipe = json.loads(enhanced.with_suffix(".json").read_text())
     assert recipe["model"].startswith(str(weights.resolve()))
+
+
+def _fake_dso(folder: Path, gt: Path, *, kfonly: bool) -> Path:
+    """An executable standing in for dso_dataset; ``kfonly``: it contains the argument's name,
+    as the VO kit's patched DSO does (hdrvo looks for it in the binary)."""
+    binary = folder / ("dso_kit" if kfonly else "dso_upstream")
+    comment = "# parses kfonly=%d\n" if kfonly else ""
+    binary.write_text(f'#!/bin/sh\n{comment}exec {sys.executable} {FAKE_VO} --gt {gt} "$@"\n')
+    binary.chmod(0o755)
+    return binary
+
+
+def test_dso_preset_command_line_and_keyframe_detection(tiny_slider, tmp_path, monkeypatch):
+    gt = tiny_slider / "groundtruth.txt"
+    kit = _fake_dso(tmp_path, gt, kfonly=True)
+    report = evaluate([tiny_slider / "images"], tmp_path / "kit", methods=["none"], vo="dso",
+                      dso_bin=kit)  # fmt: skip
+    cell = report.cells["slider_tiny", "none"]
+    assert cell.tracked_percent == 100.0 and 0 < cell.ate_percent < 20
+    command = json.loads((cell.runs[0].out / "run.json").read_text())["command"]
+    images = tmp_path / "kit" / "vo" / "slider_tiny" / "none" / "input" / "images"
+    assert command == [
+        str(kit), f"files={images}", f"calib={images.parent / 'camera.txt'}", "mode=1",
+        "preset=0", "nogui=1", "quiet=1", "nolog=1", "kfonly=0",
+    ]  # fmt: skip
+    assert cell.runs[0].message == "result.txt" and len(cell.runs[0].trajectory) == 14
+    results = json.loads((tmp_path / "kit" / "results.json").read_text())
+    assert results["vo"]["poses"] == "all frames" and results["trials"] == 1
+
+    upstream = _fake_dso(tmp_path, gt, kfonly=False)
+    monkeypatch.setenv("HDRVO_DSO_BIN", str(upstream))
+    args = ["evaluate", str(tiny_slider / "images"), "-o", str(tmp_path / "up"), "-m", "none",
+            "--vo", "dso"]  # fmt: skip
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert "keyframe poses only" in " ".join(result.stdout.split())
+    results = json.loads((tmp_path / "up" / "results.json").read_text())
+    vo = results["cells"][0]["vo"]
+    assert results["vo"]["poses"] == "keyframes" and results["vo"]["every_frame"] is False
+    # keyframes 0, 5, 10 of 14 frames: 0-10 count as tracked
+    assert vo["runs"][0]["poses"] == 3 and vo["tracked_percent"] == pytest.approx(100 * 11 / 14)
+    run_json = json.loads((Path(vo["runs"][0]["out"]) / "run.json").read_text())
+    assert "kfonly=0" not in run_json["command"] and run_json["vo"]["poses"] == "keyframes"
+
+
+ORB_VOCABULARY = Path(__file__).resolve().parents[2] / "shared" / "vo" / "ORBvoc_generic_k10L5.txt"
+
+
+def test_orbslam3_on_the_real_slider(slider_dir, tmp_path):
+    if importlib.util.find_spec("orbslam3") is None:
+        pytest.skip("the ORB-SLAM3 wheel is absent: pip install --no-deps orbslam3-python==2.0.0")
+    if not ORB_VOCABULARY.is_file():
+        pytest.skip(f"ORB vocabulary not available: {ORB_VOCABULARY} is absent")
+    out = tmp_path / "eval"
+    report = evaluate([slider_dir], out, methods=["none", "clahe"], vo="orbslam3",
+                      orb_vocabulary=ORB_VOCABULARY, trials=1)  # fmt: skip
+    for method in ("none", "clahe"):
+        cell = report.cells["rpg_slider_depth", method]
+        (run,) = cell.runs
+        assert run.status == "ok" and len(run.trajectory) >= 10, run.message
+        assert math.isfinite(cell.ate_percent) and 0 < cell.tracked_percent <= 100
+        states = (run.out / "states.txt").read_text().splitlines()[1:]
+        assert len(states) == 87 and sum(" OK " in s for s in states) == len(run.trajectory)
+    results = json.loads((out / "results.json").read_text())
+    assert results["vo"]["speed"] == 0.5 and results["vo"]["system"] == "orbslam3"
+    for png in ("trajectories", "frames"):
+        assert (out / "plots" / f"rpg_slider_depth_{png}.png").stat().st_size > 1000

@@ -137,6 +137,30 @@ def test_ate_after_sim3_alignment_matches_the_added_noise():
     assert exact.rmse < 1e-9
 
 
+def test_ate_of_a_straight_line_ground_truth_is_the_least_squares_optimum():
+    """The slider case: with collinear ground truth the roll about the line is free (evo
+    refuses the alignment as degenerate), yet Umeyama's closed form attains the least-squares
+    residual, so the ATE is well defined."""
+    t = np.linspace(0.0, 3.3, 330)
+    gt = Trajectory(t, np.c_[0.3 * t, np.zeros((len(t), 2))], np.tile([0.0, 0, 0, 1], (len(t), 1)))
+    wiggle = np.c_[np.zeros_like(t), 0.01 * np.sin(5 * t), 0.005 * np.cos(3 * t)]
+    est = _transformed(Trajectory(t, gt.positions + wiggle, gt.quats), 2.0, 0.002, seed=3)
+    result = ate(est, gt)
+    assert 0.005 < result.rmse < 0.012 and result.scale == pytest.approx(0.5, rel=0.05)
+
+    def rmse(points: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(np.sum((points - result.reference) ** 2, axis=1))))
+
+    rng = np.random.default_rng(0)
+    for angle in (0.4, 2.0, -1.1):  # any roll about the line: the same residual
+        assert rmse(result.aligned @ _rotation(angle, 0, 0).T) == pytest.approx(result.rmse)
+    centre = result.reference.mean(axis=0)
+    for _ in range(50):  # no similarity near the optimum does better
+        rot = _rotation(*rng.normal(0, 0.02, 3))
+        moved = np.exp(rng.normal(0, 0.02)) * (result.aligned - centre) @ rot.T + centre
+        assert rmse(moved + rng.normal(0, 0.002, 3)) >= result.rmse - 1e-12
+
+
 def test_ate_agrees_with_evo():
     pytest.importorskip("evo")
     gt = _helix()

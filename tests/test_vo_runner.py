@@ -1,4 +1,5 @@
-"""The external VO runner: input folder, placeholders, trials in parallel, failures kept."""
+"""The external VO runner: input folder, placeholders, trials in parallel, failures kept; the
+ORB-SLAM3 child process (with a stand-in ``orbslam3`` module) and the system checks."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ import pytest
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.vo.calib import default_intrinsics, read_intrinsics
 from hdrvo_cli.vo.runner import VoJob, check_template, run_jobs, run_vo, write_vo_input
+from hdrvo_cli.vo.systems import DSO_ENV, orbslam3_system, vo_system
 from hdrvo_cli.vo.trajectory import Trajectory, read_tum, write_tum
 
 FAKE_VO = Path(__file__).with_name("fake_vo.py")
@@ -100,3 +102,118 @@ def test_template_placeholders_are_checked():
         check_template("dso files={image}")
     with pytest.raises(HdrvoError, match="cannot parse"):
         check_template("dso 'unterminated")
+
+
+FAKE_ORBSLAM3 = '''
+import enum, os, signal, time
+
+import numpy as np
+
+if os.environ.get("FAKE_ORBSLAM3") == "missing":
+    raise ImportError("liborbslam3.so: cannot open shared object file")
+
+
+class Sensor(enum.Enum):
+    MONOCULAR = 0
+
+
+class TrackingState(enum.Enum):
+    NOT_INITIALIZED = 1
+    OK = 2
+
+
+class System:
+    """Camera at x = t - 10 m looking along +z; initialised from the second frame on."""
+
+    def __init__(self, vocabulary, settings, sensor):
+        self.frames = 0
+
+    def set_use_viewer(self, on):
+        pass
+
+    def initialize(self):
+        return True
+
+    def process_image_mono(self, image, t):
+        mode = os.environ.get("FAKE_ORBSLAM3")
+        if mode == "segfault" and self.frames == 3:
+            os.kill(os.getpid(), signal.SIGSEGV)
+        if mode == "hang":
+            time.sleep(3600)
+        self.frames, self.t = self.frames + 1, t
+        return True
+
+    def get_tracking_state(self):
+        return TrackingState.OK if self.frames > 1 else TrackingState.NOT_INITIALIZED
+
+    def get_frame_pose(self):
+        pose = np.eye(4)  # world-to-camera; camera-to-world turns +90 degrees about z
+        pose[:3, :3] = [[0, 1, 0], [-1, 0, 0], [0, 0, 1]]
+        pose[:3, 3] = -pose[:3, :3] @ [self.t - 10.0, 0.0, 0.0]
+        return pose
+
+    def shutdown(self):
+        pass
+'''
+
+
+@pytest.fixture
+def fake_orbslam3(tmp_path, monkeypatch):
+    """A stand-in ``orbslam3`` module first on the children's PYTHONPATH, its behaviour set
+    by ``$FAKE_ORBSLAM3`` (segfault, hang, missing); returns a vocabulary file to pass."""
+    folder = tmp_path / "fake_orbslam3"
+    folder.mkdir()
+    (folder / "orbslam3.py").write_text(FAKE_ORBSLAM3)
+    monkeypatch.setenv("PYTHONPATH", str(folder))
+    vocabulary = tmp_path / "vocabulary.txt"
+    vocabulary.write_text("fake")
+    return vocabulary
+
+
+def test_orbslam3_child_paces_frames_and_writes_camera_to_world(vo_input, fake_orbslam3,
+                                                                tmp_path):  # fmt: skip
+    system = orbslam3_system(fake_orbslam3, speed=0.5)
+    assert system.trials == 3 and system.every_frame and "0.5x real time" in system.note
+    (run,) = run_jobs(system.jobs(vo_input, tmp_path / "o", "m", 1), timeout=60)
+    assert run.status == "ok", (tmp_path / "o" / "trial_0" / "stderr.txt").read_text()
+    assert run.seconds >= 0.55 / 0.5  # 12 frames 50 ms apart, fed at half real time
+    trajectory = run.trajectory
+    assert len(trajectory) == 11 and trajectory.times[0] == pytest.approx(10.05)
+    np.testing.assert_allclose(trajectory.positions[:, 0], trajectory.times - 10.0, atol=1e-6)
+    np.testing.assert_allclose(trajectory.quats[0], [0, 0, np.sqrt(0.5), np.sqrt(0.5)], atol=1e-6)
+    states = (tmp_path / "o" / "trial_0" / "states.txt").read_text().splitlines()[1:]
+    assert len(states) == 12 and states[0].split()[1] == "NOT_INITIALIZED"
+    recorded = json.loads((tmp_path / "o" / "trial_0" / "run.json").read_text())
+    assert recorded["vo"]["speed"] == 0.5 and recorded["command"][-2:] == ["--speed", "0.5"]
+
+
+def test_a_crashing_or_hanging_orbslam3_is_a_failed_trial(vo_input, fake_orbslam3, tmp_path,
+                                                           monkeypatch):  # fmt: skip
+    system = orbslam3_system(fake_orbslam3, speed=0)
+    monkeypatch.setenv("FAKE_ORBSLAM3", "segfault")
+    (crashed,) = run_jobs(system.jobs(vo_input, tmp_path / "a", "m", 1), timeout=60)
+    assert crashed.status == "failed" and crashed.returncode == -11
+    assert crashed.trajectory is None
+    monkeypatch.setenv("FAKE_ORBSLAM3", "hang")
+    (hung,) = run_jobs(system.jobs(vo_input, tmp_path / "b", "m", 1), timeout=3)
+    assert hung.status == "timeout" and hung.seconds < 20
+
+
+def test_orbslam3_and_dso_refuse_what_they_cannot_run(fake_orbslam3, tmp_path, monkeypatch):
+    with pytest.raises(HdrvoError, match="needs --orb-vocabulary"):
+        orbslam3_system(None)
+    with pytest.raises(HdrvoError, match="ORB vocabulary not found"):
+        orbslam3_system(tmp_path / "ORBvoc.txt")
+    monkeypatch.setenv("FAKE_ORBSLAM3", "missing")
+    with pytest.raises(HdrvoError, match="cannot open shared object") as error:
+        orbslam3_system(fake_orbslam3)
+    assert str(error.value).endswith("pip install --no-deps orbslam3-python==2.0.0")
+    assert "\n" not in str(error.value)
+    monkeypatch.delenv(DSO_ENV, raising=False)
+    with pytest.raises(HdrvoError, match="--dso-bin"):
+        vo_system("dso")
+    with pytest.raises(HdrvoError, match="not found or not executable"):
+        vo_system("dso", dso_bin=fake_orbslam3)  # not executable
+    with pytest.raises(HdrvoError, match="not both"):
+        vo_system("dso", vo_cmd="dso_dataset files={images}")
+    assert vo_system() is None

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import dataclasses
+import mmap
 import os
 import shlex
 import subprocess
@@ -120,8 +121,10 @@ def orbslam3_system(vocabulary: str | Path | None, speed: float = 0.5) -> VoSyst
 
 def dso_accepts_kfonly(binary: Path) -> bool:
     """True when the ``dso_dataset`` binary parses ``kfonly=`` (see the module docstring)."""
-    with open(binary, "rb") as file:
-        return b"kfonly=" in file.read()
+    if binary.stat().st_size == 0:
+        return False
+    with open(binary, "rb") as file, mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as data:
+        return data.find(b"kfonly=") >= 0
 
 
 def dso_system(binary: str | Path | None) -> VoSystem:
