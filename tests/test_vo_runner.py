@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
+from hdrvo_cli.cli import main
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.vo.calib import default_intrinsics, read_intrinsics
 from hdrvo_cli.vo.runner import VoJob, check_template, run_jobs, run_vo, write_vo_input
@@ -208,7 +210,11 @@ def test_orbslam3_and_dso_refuse_what_they_cannot_run(fake_orbslam3, tmp_path, m
     with pytest.raises(HdrvoError, match="cannot open shared object") as error:
         orbslam3_system(fake_orbslam3)
     assert str(error.value).endswith("pip install --no-deps orbslam3-python==2.0.0")
-    assert "\n" not in str(error.value)
+    args = ["evaluate", str(tmp_path), "-o", str(tmp_path / "e"), "--vo", "orbslam3",
+            "--orb-vocabulary", str(fake_orbslam3)]  # fmt: skip
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2 and result.output.count("\n") == 1
+    assert result.output.startswith("hdrvo: error: --vo orbslam3 needs the ORB-SLAM3 wheel")
     monkeypatch.delenv(DSO_ENV, raising=False)
     with pytest.raises(HdrvoError, match="--dso-bin"):
         vo_system("dso")
