@@ -391,13 +391,11 @@ def _score(
     if not any(run.trajectory is not None and run.status == "ok" for run in cell.runs):
         return
     cell.tracked_percent = float(np.median(cell.trial_tracked))
-    scored = sorted((r.rmse_percent, k) for k, r in enumerate(results) if r is not None)
-    if scored:
-        errors = [r for r in results if r is not None]
-        cell.ate_rmse = float(np.median([e.rmse for e in errors]))
-        cell.ate_percent = float(np.median([e.rmse_percent for e in errors]))
-        cell.plotted_trial = scored[(len(scored) - 1) // 2][1]
-        median_run = results[cell.plotted_trial]
+    errors = sorted((r.rmse_percent, k, r) for k, r in enumerate(results) if r is not None)
+    if errors:
+        cell.ate_rmse = float(np.median([r.rmse for *_, r in errors]))
+        cell.ate_percent = float(np.median([percent for percent, *_ in errors]))
+        _, cell.plotted_trial, median_run = errors[(len(errors) - 1) // 2]
         cell.aligned, cell.reference = median_run.aligned, median_run.reference
 
 
@@ -654,7 +652,6 @@ def evaluate(
         "methods": list(models),
         "models": models,
         "vo": None if system is None else system.record(),
-        "vo_cmd": None if system is None else system.template,
         "trials": trials,
         "min_inliers": MIN_INLIERS,
     }

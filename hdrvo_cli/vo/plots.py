@@ -127,9 +127,9 @@ def tracking_plot(
         for k, mask in enumerate(masks):
             ya, yb = y0 + k * stripe, min(y0 + (k + 1) * stripe, y0 + row_h) - 1
             cv2.rectangle(canvas, (left, ya), (left + plot_w, yb), _LOST, -1)
+            color = COLORS[row]
             for i in np.flatnonzero(mask):
-                cv2.rectangle(canvas, (px[i], ya), (max(px[i], px[i + 1] - 1), yb),
-                              COLORS[row], -1)  # fmt: skip
+                cv2.rectangle(canvas, (px[i], ya), (max(px[i], px[i + 1] - 1), yb), color, -1)
     axis_y = top + len(tracked) * (row_h + gap)
     cv2.line(canvas, (left, axis_y), (left + plot_w, axis_y), _INK, 1)
     for tick in nice_ticks(0.0, span, 8):

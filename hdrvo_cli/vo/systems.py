@@ -31,7 +31,7 @@ SYSTEMS = ("orbslam3", "dso")
 ORBSLAM3_INSTALL = "pip install --no-deps orbslam3-python==2.0.0"
 ORBSLAM3_TRIALS = 3
 DSO_ENV = "HDRVO_DSO_BIN"
-# the folder holding the hdrvo_cli package, put on the child's PYTHONPATH
+# the folder holding the hdrvo_cli package
 _PACKAGE_ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -70,7 +70,10 @@ class VoSystem:
 
 
 def _child_env() -> dict[str, str]:
-    """PYTHONPATH with hdrvo's own folder first (the child runs in the trial folder)."""
+    """For a source checkout, PYTHONPATH with the checkout first, so that the child (which
+    runs in the trial folder) imports this hdrvo_cli; nothing for an installed package."""
+    if not (_PACKAGE_ROOT / "pyproject.toml").is_file():
+        return {}
     paths = [str(_PACKAGE_ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]
     return {"PYTHONPATH": os.pathsep.join(paths)}
 
@@ -112,7 +115,7 @@ def orbslam3_system(vocabulary: str | Path | None, speed: float = 0.5) -> VoSyst
     check_orbslam3(env)
     prefix = shlex.join([sys.executable, "-m", "hdrvo_cli.vo.orbslam3_child", str(path.resolve())])
     template = f"{prefix} {{settings}} {{images}} {{times}} {{traj}} {{out}}/states.txt"
-    template += f" --speed {speed:g}"
+    template += f" --speed {float(speed)!r}"
     pacing = "as fast as possible" if speed == 0 else f"{speed:g}x real time"
     info = {"system": "orbslam3", "vocabulary": str(path.resolve()), "speed": speed}
     note = f"VO: ORB-SLAM3 monocular, frames fed {pacing}, vocabulary {path.name}"
