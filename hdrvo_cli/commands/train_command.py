@@ -53,7 +53,7 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--lr", type=click.FloatRange(0, min_open=True),
               help="Adam learning rate [default: 1e-4, the paper's; tone-net: 2e-3 peak of a "
                    "one-cycle schedule].")
-@click.option("--steps", default=16000, show_default=True, type=click.IntRange(1),
+@click.option("--steps", default=12000, show_default=True, type=click.IntRange(1),
               help="tone-net: training steps.")
 @click.option("--steps-per-epoch", type=click.IntRange(1),
               help="Batches per epoch and process (default: one pass over the samples).")

@@ -38,13 +38,13 @@ log = logging.getLogger("hdrvo")
 class ToneOptions:
     """Training settings (recorded in the checkpoint and the model card)."""
 
-    steps: int = 16000
+    steps: int = 12000
     pairs: int = 8
     lr: float = 2e-3
     width: int = 16
     grad_weight: float = 1.0
     invariance_weight: float = 0.5
-    smooth_weight: float = 0.02
+    smooth_weight: float = 0.05
     seed: int = 0
     save_every: int = 500
     bf16: bool = False  # autocast gains nothing here: the cost is full-resolution elementwise

@@ -1,0 +1,100 @@
+"""What an enhancer adds to ``hdrvo enhance``, measured as a user's pipeline pays it.
+
+Runs the real ``hdrvo enhance IN OUT -m MODEL --no-progress`` command (a fresh process:
+imports, model load, every conversion and copy) on the same frames for ``none`` and each
+model, once with the first frame only and once with all of them, round robin, and reports
+per model the median over ``--repeats`` of:
+
+- start-up added: ``T(model, 1 frame) - T(none, 1 frame)`` (imports, loading, first frame);
+- per-frame added: ``[(T(model, N) - T(model, 1)) - (T(none, N) - T(none, 1))] / (N - 1)``,
+  the steady-state cost per frame over ``none``.
+
+Frames: the 95 EuRoC frames (752x480) in ../shared/data and the same frames resized to
+160x120 (INTER_AREA). Prints; asserts nothing.
+
+    python benchmarks/bench_enhance_cost.py --models tone-net,clahe,small-cnn --repeats 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+
+DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared/data/euroc_v1_01_micro"
+
+
+def prepare(frames: list[Path], root: Path, size: tuple[int, int] | None) -> tuple[Path, Path]:
+    """Folders with all ``frames`` and with the first one, resized to ``size`` (w, h)."""
+    tag = "native" if size is None else f"{size[0]}x{size[1]}"
+    full, one = root / f"{tag}_all", root / f"{tag}_one"
+    full.mkdir()
+    one.mkdir()
+    for i, path in enumerate(frames):
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if size is not None:
+            image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+        cv2.imwrite(str(full / path.name), image)
+        if i == 0:
+            cv2.imwrite(str(one / path.name), image)
+    return full, one
+
+
+def timed(src: Path, model: str, scratch: Path) -> float:
+    """Wall-clock seconds of one ``hdrvo enhance`` process into a fresh output."""
+    out = scratch / "out"
+    command = [sys.executable, "-m", "hdrvo_cli.cli", "enhance", str(src), str(out), "-m",
+               model, "--no-progress"]
+    start = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    elapsed = time.perf_counter() - start
+    shutil.rmtree(out)
+    return elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--models", default="tone-net,clahe")
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    src = args.data / "cam0" / "data"
+    if not src.is_dir():
+        raise SystemExit(f"benchmark data not found: {src} (see ../shared/data/README.md)")
+    frames = sorted(src.glob("*.png"))
+    models = ["none", *[m.strip() for m in args.models.split(",") if m.strip() != "none"]]
+    print(f"{len(frames)} EuRoC frames; {os.cpu_count()} CPUs, load average "
+          f"{os.getloadavg()[0]:.1f}; median of {args.repeats} round-robin repeats")
+    print(f"{'resolution':<12}{'model':<12}{'start-up added (s)':>20}{'per frame added (ms)':>22}")
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        for size in (None, (160, 120)):
+            full, one = prepare(frames, root, size)
+            runs: dict[tuple[str, str], list[float]] = {}
+            for _ in range(args.repeats):
+                for model in models:
+                    for label, folder in (("one", one), ("all", full)):
+                        runs.setdefault((model, label), []).append(timed(folder, model, root))
+            t = {key: statistics.median(values) for key, values in runs.items()}
+            n = len(frames)
+            label = "752x480" if size is None else f"{size[0]}x{size[1]}"
+            for model in models[1:]:
+                startup = t[model, "one"] - t["none", "one"]
+                per_frame = ((t[model, "all"] - t[model, "one"]) -
+                             (t["none", "all"] - t["none", "one"])) / (n - 1)
+                print(f"{label:<12}{model:<12}{startup:>20.3f}{1000 * per_frame:>22.2f}")
+            base = (t["none", "all"] - t["none", "one"]) / (n - 1)
+            print(f"{label:<12}{'(none)':<12}{t['none', 'one']:>20.3f}{1000 * base:>22.2f}"
+                  "   <- none itself: process for 1 frame (s), ms per frame")
+
+
+if __name__ == "__main__":
+    main()

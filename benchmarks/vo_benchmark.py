@@ -1,0 +1,224 @@
+"""The VO benchmark: every enhancement method x {DSO, ORB-SLAM3} on every visible sequence.
+
+Rows come from ``benchmarks/vo_sequences.json`` (real sequences as recorded and with
+photometric degradations, plus the ``hdrvo synth sequences`` test sequences where they have
+been rendered). For each VO system it runs :func:`hdrvo_cli.evaluate.evaluate` into
+``OUT/<vo>/`` (enhanced frames are cached once in ``OUT/cache`` and shared), then writes the
+paper's Tables I/II side by side: ``OUT/vo_benchmark.md``, ``.csv`` and ``.json``, cells
+``ATE % of path length / % frames tracked``, best of each in bold, "-" where VO failed.
+With ``--judge MODEL`` it also checks MODEL against issue 10's goals and prints how far off
+each one is.
+
+    python benchmarks/vo_benchmark.py --out /tmp/vo_bench \\
+        --dso-bin ~/dso-build/dso/build/bin/dso_dataset \\
+        --orb-vocabulary ../shared/vo/ORBvoc_generic_k10L5.txt --judge tone-net
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import platform
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from hdrvo_cli.errors import HdrvoError
+from hdrvo_cli.evaluate import evaluate
+from hdrvo_cli.frames.atomic import atomic_write
+from hdrvo_cli.progress import log_to_stderr
+
+REPO = Path(__file__).resolve().parents[1]
+CLASSICAL = ("none", "normalize", "ghe", "clahe")
+NETWORKS = ("small-cnn", "small-lstm", "ft-cnn", "ft-lstm", "tone-net")
+SYSTEMS = ("dso", "orbslam3")
+LABELS = {"dso": "DSO", "orbslam3": "ORB-SLAM3"}
+
+
+def rows(spec_file: Path) -> list[tuple[Path, list[str]]]:
+    """``(sequence path, degradations)`` for every row group whose path exists."""
+    spec = json.loads(spec_file.read_text())
+    found = []
+    for entry in spec["sequences"]:
+        path = (REPO / entry["path"]).resolve()
+        if path.exists():
+            found.append((path, list(entry.get("degradations", []))))
+        else:
+            print(f"skipping {entry['path']}: not found", file=sys.stderr)
+    synthetic = spec.get("synthetic")
+    if synthetic:
+        root = (REPO / synthetic["root"]).resolve()
+        for name in synthetic["names"]:
+            if (root / name / "groundtruth.txt").is_file():
+                found.append((root / name, []))
+            else:
+                print(f"skipping synthetic {name}: {root / name} not rendered "
+                      "(see docs/vo-benchmark.md)", file=sys.stderr)
+    return found
+
+
+def _share_cache(out: Path, folder: Path) -> Path:
+    """``folder`` with ``enhanced/`` and ``inputs/`` linked to ``OUT/cache`` (one cache of
+    degraded and enhanced frames for every VO system)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("enhanced", "inputs"):
+        target = out / "cache" / name
+        target.mkdir(parents=True, exist_ok=True)
+        link = folder / name
+        if not link.is_symlink():
+            link.symlink_to(target.resolve(), target_is_directory=True)
+    return folder
+
+
+def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str]]], args) -> dict:
+    """Evaluate every group with each VO system; returns ``{system: results.json dict}``."""
+    results = {}
+    for system in args.vo:
+        folder = out / system
+        options = {"dso_bin": args.dso_bin} if system == "dso" else {
+            "orb_vocabulary": args.orb_vocabulary, "orb_speed": args.orb_speed}
+        started = time.monotonic()
+        for i, (path, degradations) in enumerate(groups):
+            sub = _share_cache(out, folder / f"group_{i}")
+            if args.resume and (sub / "results.json").is_file():
+                continue
+            evaluate([path], sub, methods=methods, degradations=degradations, vo=system,
+                     trials=args.trials.get(system), jobs=args.jobs, timeout=args.timeout,
+                     overwrite=True, **options)
+        merged: dict = {"cells": [], "sequences": [], "seconds": 0.0}
+        for i in range(len(groups)):
+            data = json.loads((folder / f"group_{i}" / "results.json").read_text())
+            merged["cells"] += data["cells"]
+            merged["sequences"] += data["sequences"]
+            merged["vo"], merged["trials"] = data["vo"], data["trials"]
+        merged["seconds"] = round(time.monotonic() - started, 1)
+        results[system] = merged
+    return results
+
+
+def _cell_values(results: dict) -> dict[tuple[str, str, str], tuple[float | None, float]]:
+    """``(system, sequence, method) -> (ATE %, tracked %)``; tracked 0 where VO failed."""
+    values = {}
+    for system, data in results.items():
+        for cell in data["cells"]:
+            vo = cell["vo"]
+            values[system, cell["sequence"], cell["method"]] = (
+                vo["ate_percent"], vo["tracked_percent"] or 0.0)
+    return values
+
+
+def _fmt(ate: float | None, tracked: float, best_ate: bool, best_tracked: bool) -> str:
+    if ate is None and tracked == 0.0:
+        return "-"
+    a = "-" if ate is None or math.isnan(ate) else f"{ate:.2f}"
+    t = f"{tracked:.0f}"
+    return f"{'**' + a + '**' if best_ate else a}/{'**' + t + '**' if best_tracked else t}"
+
+
+def tables(results: dict, methods: list[str]) -> tuple[str, list[list]]:
+    """The Markdown tables (one per VO system) and the CSV rows."""
+    values = _cell_values(results)
+    lines, csv_rows = [], [["vo", "sequence", "method", "ate_percent", "tracked_percent"]]
+    for system, data in results.items():
+        sequences = [s["name"] for s in data["sequences"]]
+        lines += [f"**{LABELS[system]}** ({data['vo']['note']}; median of {data['trials']} "
+                  "trial(s); cells ATE % of path length / % frames tracked)", "",
+                  "| sequence | " + " | ".join(methods) + " |",
+                  "|---|" + "---|" * len(methods)]
+        for seq in sequences:
+            row = [values[system, seq, m] for m in methods]
+            ates = [a for a, t in row if a is not None and t > 0]
+            best_t = max(t for _, t in row)
+            cells = [_fmt(a, t, a is not None and t > 0 and ates and a == min(ates),
+                          t > 0 and t == best_t) for a, t in row]
+            lines.append(f"| {seq} | " + " | ".join(cells) + " |")
+            csv_rows += [[system, seq, m, a, t] for m, (a, t) in zip(methods, row, strict=True)]
+        lines.append("")
+    return "\n".join(lines), csv_rows
+
+
+def judge(results: dict, model: str) -> list[str]:
+    """Issue 10's goals for ``model`` against the classical methods, one line each."""
+    values = _cell_values(results)
+    report, ate_wins, ate_rows = [], 0, 0
+    for system, data in results.items():
+        for seq in (s["name"] for s in data["sequences"]):
+            mine_ate, mine_t = values[system, seq, model]
+            others = [v for (s, q, m), v in values.items() if s == system and q == seq]
+            classical = [values[system, seq, m] for m in CLASSICAL
+                         if (system, seq, m) in values]
+            best_any = max(t for _, t in others)
+            best_classical = max(t for _, t in classical)
+            problems = []
+            if best_any >= 80 and mine_t < 80:
+                problems.append(f"tracks {mine_t:.0f} % < 80 % (best method {best_any:.0f} %)")
+            if mine_t < best_classical - 5:
+                problems.append(f"{best_classical - mine_t:.0f} points below the best classical")
+            tracked_classical = [a for a, t in classical if a is not None and t >= 50]
+            if tracked_classical:
+                ate_rows += 1
+                if mine_ate is not None and mine_t >= 50 and mine_ate <= min(tracked_classical):
+                    ate_wins += 1
+            verdict = "ok" if not problems else "; ".join(problems)
+            report.append(f"{LABELS[system]:9s} {seq}: {model} {_fmt(mine_ate, mine_t, 0, 0)} "
+                          f"-> {verdict}")
+    report.append(f"ATE no worse than the best classical method on {ate_wins} of {ate_rows} "
+                  f"rows (goal: >= {math.ceil(2 * ate_rows / 3)})")
+    return report
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--sequences", type=Path,
+                        default=REPO / "benchmarks" / "vo_sequences.json")
+    parser.add_argument("--methods", default=",".join(CLASSICAL + NETWORKS))
+    parser.add_argument("--vo", default=",".join(SYSTEMS))
+    parser.add_argument("--dso-bin", default=os.environ.get("HDRVO_DSO_BIN"))
+    parser.add_argument("--orb-vocabulary", default=str(
+        REPO.parent / "shared" / "vo" / "ORBvoc_generic_k10L5.txt"))
+    parser.add_argument("--orb-speed", type=float, default=0.5)
+    parser.add_argument("--dso-trials", type=int, default=1)
+    parser.add_argument("--orb-trials", type=int, default=3)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--timeout", type=float, default=300.0)
+    parser.add_argument("--judge", help="check this method against issue 10's goals")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep row groups an earlier run finished (OUT/<vo>/group_N)")
+    args = parser.parse_args()
+    args.vo = [v.strip() for v in args.vo.split(",") if v.strip()]
+    args.trials = {"dso": args.dso_trials, "orbslam3": args.orb_trials}
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    log_to_stderr()
+    started = time.monotonic()
+    try:
+        groups = rows(args.sequences)
+        if not groups:
+            raise HdrvoError(f"no sequence of {args.sequences} is present")
+        results = run(args.out, methods, groups, args)
+    except HdrvoError as exc:
+        sys.exit(f"vo_benchmark: error: {exc}")
+    markdown, csv_rows = tables(results, methods)
+    verdict = judge(results, args.judge) if args.judge else []
+    header = (f"Measured {datetime.now(timezone.utc):%Y-%m-%d} on {platform.node()} "
+              f"({os.cpu_count()} CPU cores, {platform.processor() or platform.machine()}), "
+              f"{time.monotonic() - started:.0f} s: `python benchmarks/vo_benchmark.py "
+              f"{' '.join(sys.argv[1:])}`")
+    text = header + "\n\n" + markdown + ("\n```\n" + "\n".join(verdict) + "\n```\n"
+                                         if verdict else "")
+    atomic_write(args.out / "vo_benchmark.md", text.encode())
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(csv_rows)
+    atomic_write(args.out / "vo_benchmark.csv", buffer.getvalue().encode())
+    payload = {"header": header, "methods": methods, "results": results, "judge": verdict}
+    atomic_write(args.out / "vo_benchmark.json", json.dumps(payload, indent=1).encode())
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
