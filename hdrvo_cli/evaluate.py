@@ -48,6 +48,7 @@ from .frames import Frame, open_sink, open_source
 from .frames.atomic import atomic_write
 from .imageconv import to_uint
 from .lineplot import COLORS, line_plot
+from .modelfiles import models_dir
 from .progress import progress_bar
 from .vo.ate import AteResult, ate, tracked_mask
 from .vo.calib import Intrinsics, find_calibration, sequence_intrinsics
@@ -280,9 +281,14 @@ def _degraded_input(spec: SequenceSpec, out: Path, seed: int) -> tuple[Path, dic
 
 
 def _model_id(model: str) -> str:
-    """A model name, or a weights file's absolute path and modification time (cache key)."""
+    """Cache key of a model: its weights file's absolute path and modification time (a
+    named network's shipped file, so retrained weights are not mistaken for the old ones),
+    else the name."""
     path = Path(model)
-    if model in available_enhancers() or not path.is_file():
+    if model in available_enhancers():
+        path = next((models_dir() / f"{model}{suffix}" for suffix in (".pt", ".npz")
+                     if (models_dir() / f"{model}{suffix}").is_file()), path)
+    if not path.is_file():
         return model
     return f"{path.resolve()}@{path.stat().st_mtime_ns}"
 
