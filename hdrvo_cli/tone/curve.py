@@ -45,8 +45,15 @@ def _conv3x3(x: np.ndarray, weight: np.ndarray, bias: np.ndarray, stride: int) -
         for dx in range(3):
             rows = slice(dy, dy + stride * oh, stride)
             cols[:, dy, dx] = padded[:, rows, dx : dx + stride * ow : stride]
-    out = weight.reshape(weight.shape[0], -1) @ cols.reshape(c * 9, oh * ow)
+    out = _matmul(weight.reshape(weight.shape[0], -1), cols.reshape(c * 9, oh * ow))
     return (out + bias[:, None]).reshape(-1, oh, ow)
+
+
+def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` for float32 matrices through OpenCV's gemm: NumPy's threaded OpenBLAS spins
+    its threads after every call, which costs 10x on these tiny products when the cores are
+    shared (with a VO beside it, or any other process)."""
+    return cv2.gemm(np.ascontiguousarray(a), np.ascontiguousarray(b), 1.0, None, 0.0)
 
 
 def coefficients(params: dict[str, np.ndarray], view: np.ndarray) -> np.ndarray:
@@ -60,11 +67,12 @@ def coefficients(params: dict[str, np.ndarray], view: np.ndarray) -> np.ndarray:
     for name in LAYERS[:4]:
         h = np.maximum(_conv3x3(h, params[f"{name}.weight"], params[f"{name}.bias"],
                                 STRIDES.get(name, 1)), 0.0)
-    context = params["glob.weight"] @ h.mean(axis=(1, 2)) + params["glob.bias"]
+    context = _matmul(params["glob.weight"], h.mean(axis=(1, 2))[:, None])[:, 0]
+    context += params["glob.bias"]
     h = _conv3x3(h, params["conv5.weight"], params["conv5.bias"], 1) + context[:, None, None]
     h = np.maximum(h, 0.0)
     head = params["head.weight"].reshape(2, -1)
-    grid = head @ h.reshape(h.shape[0], -1) + params["head.bias"][:, None]
+    grid = _matmul(head, h.reshape(h.shape[0], -1)) + params["head.bias"][:, None]
     grid = grid.reshape(2, *h.shape[1:])
     grid[1] = GAMMA_MIN + (GAMMA_MAX - GAMMA_MIN) / (1.0 + np.exp(-grid[1]))
     return grid.astype(np.float32)

@@ -3,11 +3,13 @@ images (:mod:`hdrvo_cli.tone.data`), Adam, bf16 autocast on CPU, resumable check
 
 Loss per batch, for captures ``y_a, y_b`` of the same crops and their target ``t``::
 
-    L1(y, t) + grad_weight * L1(d(y), d(t)) + invariance_weight * L1(y_a, y_b)
+    L1(y, t) + grad_weight * sum_s L1(d_s(y), d_s(t)) + invariance_weight * L1(y_a, y_b)
     + smooth_weight * TV(grid)
 
-with ``d`` the horizontal and vertical differences (local contrast and corners as the
-target has them, no amplified noise) and TV the total variation of the coefficient grid
+with ``d_s`` the horizontal and vertical differences after 1x, 2x and 4x average pooling
+(local contrast and corners as the target has them: at 1x it penalizes amplified noise, at
+2x and 4x, where noise averages out, it asks for the target's contrast, which a plain L1
+on noisy dark inputs trades away) and TV the total variation of the coefficient grid
 (smooth curves change slowly as the camera moves).
 """
 
@@ -32,6 +34,7 @@ from .model import ToneNet
 from .weights import save_weights
 
 log = logging.getLogger("hdrvo")
+GRAD_SCALES = (1, 2, 4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,7 +67,8 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
     pairs = targets.shape[0]
     both = torch.cat([targets, targets])
     fit = F.l1_loss(y, both)
-    grad = F.l1_loss(_diffs(y), _diffs(both))
+    grad = sum(F.l1_loss(_diffs(F.avg_pool2d(y, k)), _diffs(F.avg_pool2d(both, k)))
+               for k in GRAD_SCALES)
     invariance = F.l1_loss(y[:pairs], y[pairs:])
     smooth = (grid[..., 1:, :] - grid[..., :-1, :]).abs().mean() + \
         (grid[..., :, 1:] - grid[..., :, :-1]).abs().mean()
