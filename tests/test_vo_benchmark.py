@@ -1,0 +1,49 @@
+"""benchmarks/vo_benchmark.py: the combined tables and the goal check, on hand-made results."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "vo_benchmark.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("vo_benchmark", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _results(cells: dict[str, dict[str, tuple[float | None, float | None]]]) -> dict:
+    """``{sequence: {method: (ate, tracked)}}`` -> one system's merged results dict."""
+    return {
+        "sequences": [{"name": s} for s in cells],
+        "vo": {"note": "VO: test"},
+        "trials": 1,
+        "cells": [{"sequence": s, "method": m, "vo": {"ate_percent": a, "tracked_percent": t}}
+                  for s, row in cells.items() for m, (a, t) in row.items()],
+    }
+
+
+def test_tables_bold_the_best_and_dash_failures(bench):
+    results = {"dso": _results({"seq": {"none": (6.0, 93.0), "clahe": (0.5, 93.0),
+                                        "tone-net": (None, None)}})}
+    markdown, rows = bench.tables(results, ["none", "clahe", "tone-net"])
+    line = next(row for row in markdown.splitlines() if row.startswith("| seq |"))
+    assert line == "| seq | 6.00/**93** | **0.50**/**93** | - |"
+    assert ["dso", "seq", "tone-net", None, 0.0] in rows
+
+
+def test_judge_reports_each_goal(bench):
+    results = {"orbslam3": _results({
+        "easy": {"none": (4.0, 78.0), "clahe": (1.8, 98.0), "tone-net": (1.5, 95.0)},
+        "dark": {"none": (None, None), "clahe": (5.0, 93.0), "tone-net": (6.0, 60.0)},
+    })}
+    lines = bench.judge(results, "tone-net")
+    assert lines[0].endswith("-> ok")
+    assert "tracks 60 % < 80 %" in lines[1] and "33 points below the best classical" in lines[1]
+    assert lines[-1].startswith("ATE no worse than the best classical method on 1 of 2 rows")
