@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ..enhancers.registry import Enhancer
@@ -54,9 +55,14 @@ class ToneEnhancer(Enhancer):
         return apply_curve(image, self.grid(image))
 
 
-def tone_enhancer(model: str | Path = NAME, **_) -> ToneEnhancer:
-    """Registry factory: the shipped ``tone-net`` or a ``.npz`` weights path. Options meant
-    for the torch networks (device, precision, threads) do not apply and are ignored."""
+def tone_enhancer(model: str | Path = NAME, threads: int | None = None, **_) -> ToneEnhancer:
+    """Registry factory: the shipped ``tone-net`` or a ``.npz`` weights path. ``threads``
+    sets OpenCV's threads for the whole process (1 is best beside a VO on 2 cores); the
+    torch networks' device and precision options do not apply and are ignored."""
+    if threads is not None:
+        if threads < 1:
+            raise HdrvoError(f"threads must be >= 1, got {threads}")
+        cv2.setNumThreads(threads)
     path = models_dir() / f"{NAME}.npz" if str(model) == NAME else Path(model)
     if str(model) == NAME and not path.is_file():
         raise HdrvoError(f"no trained weights for '{NAME}' yet: {path} not found")
