@@ -9,8 +9,8 @@ per model the median over ``--repeats`` of:
 - per-frame added: ``[(T(model, N) - T(model, 1)) - (T(none, N) - T(none, 1))] / (N - 1)``,
   the steady-state cost per frame over ``none``.
 
-Frames: the 95 EuRoC frames (752x480) in ../shared/data and the same frames resized to
-160x120 (INTER_AREA). Prints; asserts nothing.
+Frames: the 95 EuRoC frames (752x480) in ../shared/data played ``--loops`` times, and the
+same resized to 160x120 (INTER_AREA). Prints; asserts nothing.
 
     python benchmarks/bench_enhance_cost.py --models tone-net,clahe,small-cnn --repeats 5
 """
@@ -22,7 +22,6 @@ import os
 import shutil
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -30,29 +29,31 @@ from pathlib import Path
 import cv2
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared/data/euroc_v1_01_micro"
+HDRVO = shutil.which("hdrvo") or "hdrvo"  # the installed console script, as a user runs it
 
 
-def prepare(frames: list[Path], root: Path, size: tuple[int, int] | None) -> tuple[Path, Path]:
-    """Folders with all ``frames`` and with the first one, resized to ``size`` (w, h)."""
+def prepare(frames: list[Path], root: Path, size: tuple[int, int] | None, loops: int
+            ) -> tuple[Path, Path]:
+    """Folders with ``frames`` repeated ``loops`` times (renamed in order) and with the first
+    frame only, resized to ``size`` (w, h)."""
     tag = "native" if size is None else f"{size[0]}x{size[1]}"
     full, one = root / f"{tag}_all", root / f"{tag}_one"
     full.mkdir()
     one.mkdir()
-    for i, path in enumerate(frames):
+    for i, path in enumerate(frames * loops):
         image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if size is not None:
             image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
-        cv2.imwrite(str(full / path.name), image)
+        cv2.imwrite(str(full / f"{i:06d}.png"), image)
         if i == 0:
-            cv2.imwrite(str(one / path.name), image)
+            cv2.imwrite(str(one / f"{i:06d}.png"), image)
     return full, one
 
 
 def timed(src: Path, model: str, scratch: Path) -> float:
     """Wall-clock seconds of one ``hdrvo enhance`` process into a fresh output."""
     out = scratch / "out"
-    command = [sys.executable, "-m", "hdrvo_cli.cli", "enhance", str(src), str(out), "-m",
-               model, "--no-progress"]
+    command = [HDRVO, "enhance", str(src), str(out), "-m", model, "--no-progress"]
     start = time.perf_counter()
     subprocess.run(command, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     elapsed = time.perf_counter() - start
@@ -65,26 +66,28 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--models", default="tone-net,clahe")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--loops", type=int, default=4,
+                        help="play the frames this many times (longer runs, less noise)")
     args = parser.parse_args()
     src = args.data / "cam0" / "data"
     if not src.is_dir():
         raise SystemExit(f"benchmark data not found: {src} (see ../shared/data/README.md)")
     frames = sorted(src.glob("*.png"))
     models = ["none", *[m.strip() for m in args.models.split(",") if m.strip() != "none"]]
-    print(f"{len(frames)} EuRoC frames; {os.cpu_count()} CPUs, load average "
+    print(f"{len(frames)} EuRoC frames x {args.loops}; {os.cpu_count()} CPUs, load average "
           f"{os.getloadavg()[0]:.1f}; median of {args.repeats} round-robin repeats")
     print(f"{'resolution':<12}{'model':<12}{'start-up added (s)':>20}{'per frame added (ms)':>22}")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         for size in (None, (160, 120)):
-            full, one = prepare(frames, root, size)
+            full, one = prepare(frames, root, size, args.loops)
             runs: dict[tuple[str, str], list[float]] = {}
             for _ in range(args.repeats):
                 for model in models:
                     for label, folder in (("one", one), ("all", full)):
                         runs.setdefault((model, label), []).append(timed(folder, model, root))
             t = {key: statistics.median(values) for key, values in runs.items()}
-            n = len(frames)
+            n = len(frames) * args.loops
             label = "752x480" if size is None else f"{size[0]}x{size[1]}"
             for model in models[1:]:
                 startup = t[model, "one"] - t["none", "one"]

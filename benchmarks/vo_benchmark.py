@@ -40,14 +40,16 @@ SYSTEMS = ("dso", "orbslam3")
 LABELS = {"dso": "DSO", "orbslam3": "ORB-SLAM3"}
 
 
-def rows(spec_file: Path) -> list[tuple[Path, list[str]]]:
-    """``(sequence path, degradations)`` for every row group whose path exists."""
+def rows(spec_file: Path) -> list[tuple[Path, list[str], set[str]]]:
+    """``(sequence path, degradations, methods to leave out)`` for every row group whose path
+    exists."""
     spec = json.loads(spec_file.read_text())
     found = []
     for entry in spec["sequences"]:
         path = (REPO / entry["path"]).resolve()
         if path.exists():
-            found.append((path, list(entry.get("degradations", []))))
+            found.append((path, list(entry.get("degradations", [])),
+                          set(entry.get("skip_methods", []))))
         else:
             print(f"skipping {entry['path']}: not found", file=sys.stderr)
     synthetic = spec.get("synthetic")
@@ -55,7 +57,7 @@ def rows(spec_file: Path) -> list[tuple[Path, list[str]]]:
         root = (REPO / synthetic["root"]).resolve()
         for name in synthetic["names"]:
             if (root / name / "groundtruth.txt").is_file():
-                found.append((root / name, []))
+                found.append((root / name, [], set(synthetic.get("skip_methods", []))))
             else:
                 print(f"skipping synthetic {name}: {root / name} not rendered "
                       "(see docs/vo-benchmark.md)", file=sys.stderr)
@@ -75,7 +77,8 @@ def _share_cache(out: Path, folder: Path) -> Path:
     return folder
 
 
-def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str]]], args) -> dict:
+def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str], set[str]]],
+        args) -> dict:
     """Evaluate every group with each VO system; returns ``{system: results.json dict}``."""
     results = {}
     for system in args.vo:
@@ -83,11 +86,12 @@ def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str]]], arg
         options = {"dso_bin": args.dso_bin} if system == "dso" else {
             "orb_vocabulary": args.orb_vocabulary, "orb_speed": args.orb_speed}
         started = time.monotonic()
-        for i, (path, degradations) in enumerate(groups):
+        for i, (path, degradations, skip) in enumerate(groups):
             sub = _share_cache(out, folder / f"group_{i}")
             if args.resume and (sub / "results.json").is_file():
                 continue
-            evaluate([path], sub, methods=methods, degradations=degradations, vo=system,
+            evaluate([path], sub, methods=[m for m in methods if m not in skip],
+                     degradations=degradations, vo=system,
                      trials=args.trials.get(system), jobs=args.jobs, timeout=args.timeout,
                      overwrite=True, **options)
         merged: dict = {"cells": [], "sequences": [], "seconds": 0.0}
@@ -112,7 +116,9 @@ def _cell_values(results: dict) -> dict[tuple[str, str, str], tuple[float | None
     return values
 
 
-def _fmt(ate: float | None, tracked: float, best_ate: bool, best_tracked: bool) -> str:
+def _fmt(ate: float | None, tracked: float | None, best_ate: bool, best_tracked: bool) -> str:
+    if tracked is None:
+        return "n/a"
     if ate is None and tracked == 0.0:
         return "-"
     a = "-" if ate is None or math.isnan(ate) else f"{ate:.2f}"
@@ -131,13 +137,14 @@ def tables(results: dict, methods: list[str]) -> tuple[str, list[list]]:
                   "| sequence | " + " | ".join(methods) + " |",
                   "|---|" + "---|" * len(methods)]
         for seq in sequences:
-            row = [values[system, seq, m] for m in methods]
-            ates = [a for a, t in row if a is not None and t > 0]
-            best_t = max(t for _, t in row)
-            cells = [_fmt(a, t, a is not None and t > 0 and ates and a == min(ates),
-                          t > 0 and t == best_t) for a, t in row]
+            row = [values.get((system, seq, m), (None, None)) for m in methods]
+            ates = [a for a, t in row if a is not None and t]
+            best_t = max(t or 0.0 for _, t in row)
+            cells = [_fmt(a, t, a is not None and bool(t) and ates and a == min(ates),
+                          bool(t) and t == best_t) for a, t in row]
             lines.append(f"| {seq} | " + " | ".join(cells) + " |")
-            csv_rows += [[system, seq, m, a, t] for m, (a, t) in zip(methods, row, strict=True)]
+            csv_rows += [[system, seq, m, a, t] for m, (a, t) in zip(methods, row, strict=True)
+                         if t is not None]
         lines.append("")
     return "\n".join(lines), csv_rows
 
