@@ -1,0 +1,57 @@
+"""Build the folder of well-exposed images that the shipped tone-net was trained on.
+
+    python examples/make_tone_data.py /work/data/tone_clean
+    hdrvo train /work/data/tone_clean -m tone-net -o /work/runs/tone3 --threads 2
+
+35 gray images: every 8th EuRoC V1_01 cam0 frame (12), the four Memorial Church exposures
+whose mean brightness is 0.2-0.6, 7 lit frames of examples/light_switch, and 12 of
+scikit-image's training photos (the synthetic drawings horse, logo, shepp_logan_phantom and
+colorwheel left out). No frame of rpg_slider_depth or of any synthetic test sequence — the
+VO benchmark's rows — is among them. Images are linked or written as PNG; nothing in
+../shared/data is modified.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "data"
+PHOTOS = ("astronaut", "camera", "cell", "coins", "grass", "gravel", "hubble_deep_field",
+          "immunohistochemistry", "moon", "page", "retina", "rocket")
+
+
+def link(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    if not dst.exists():
+        dst.symlink_to(src.resolve())
+
+
+def main(out: Path) -> None:
+    import skimage.data
+
+    for path in sorted((SHARED / "euroc_v1_01_micro" / "cam0" / "data").glob("*.png"))[::8]:
+        link(path, out / "euroc" / path.name)
+    for path in sorted((SHARED / "memorial_exposures").glob("*.png")):
+        if 0.2 < cv2.imread(str(path), cv2.IMREAD_GRAYSCALE).mean() / 255 < 0.6:
+            link(path, out / "memorial" / path.name)
+    for index in range(0, 20, 3):
+        path = REPO / "examples" / "light_switch" / "images" / f"{index:05d}.png"
+        link(path, out / "light_switch" / path.name)
+    (out / "photos").mkdir(parents=True, exist_ok=True)
+    for name in PHOTOS:
+        image = np.asarray(getattr(skimage.data, name)())
+        if image.ndim == 3:
+            image = cv2.cvtColor(image[..., :3], cv2.COLOR_RGB2GRAY)
+        cv2.imwrite(str(out / "photos" / f"{name}.png"), image)
+    print(f"{sum(1 for _ in out.rglob('*.png'))} images in {out}")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit("usage: python examples/make_tone_data.py OUT")
+    main(Path(sys.argv[1]))
