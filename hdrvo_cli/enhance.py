@@ -122,7 +122,7 @@ class _LastFrame:
 def enhance_sequence(
     src: str | Path,
     dst: str | Path,
-    model: str | Enhancer = "clahe",
+    model: str | Enhancer = "tone-net",
     *,
     clip_limit: float = 3.0,
     tiles: int = 8,

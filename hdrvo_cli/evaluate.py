@@ -60,7 +60,7 @@ from .vo.trajectory import find_ground_truth, read_trajectory
 
 log = logging.getLogger("hdrvo")
 
-DEFAULT_METHODS = ("none", "ghe", "clahe", "small-cnn", "ft-lstm")
+DEFAULT_METHODS = ("none", "ghe", "clahe", "small-cnn", "tone-net")
 # folder names that say nothing about the sequence: the row is named after the parent
 _GENERIC = {"images", "data", "cam0", "mav0", "rgb", "frames", "image_0"}
 # metric -> (label, higher is better)

@@ -16,10 +16,11 @@ from .params import device_option
 @click.option(
     "-m",
     "--model",
-    default="clahe",
+    default="tone-net",
     show_default=True,
     metavar="NAME|PATH",
-    help="Enhancer: none, normalize, ghe, clahe, a network name or a weights file.",
+    help="Enhancer: tone-net (hdrvo's network, best on the VO benchmark), none, normalize, "
+    "ghe, clahe, small-cnn, small-lstm, ft-cnn, ft-lstm, or a weights file (.pt, .npz).",
 )
 @click.option(
     "--clip-limit",
@@ -127,7 +128,7 @@ def command(src: str, dst: str, model: str, format_: str | None, bit_depth: str,
 
     \b
     Example (DSO):
-      hdrvo enhance seq/ out/ --model clahe
+      hdrvo enhance seq/ out/
       dso_dataset files=out/images calib=out/camera.txt mode=1
     """
     from ..enhance import enhance_sequence
