@@ -7,7 +7,8 @@ been rendered). For each VO system it runs :func:`hdrvo_cli.evaluate.evaluate` i
 paper's Tables I/II side by side: ``OUT/vo_benchmark.md``, ``.csv`` and ``.json``, cells
 ``ATE % of path length / % frames tracked``, best of each in bold, "-" where VO failed.
 With ``--judge MODEL`` it also checks MODEL against issue 10's goals and prints how far off
-each one is.
+each one is; ``--update MODEL`` re-runs one retrained method in an earlier run's OUT (its
+cells replaced, the others kept; its plots in ``OUT/<vo>/group_N/update/``).
 
     python benchmarks/vo_benchmark.py --out /tmp/vo_bench \\
         --dso-bin ~/dso-build/dso/build/bin/dso_dataset \\
@@ -77,6 +78,15 @@ def _share_cache(out: Path, folder: Path) -> Path:
     return folder
 
 
+def _merge(results: Path, update: Path, methods: list[str]) -> None:
+    """Replace the cells of ``methods`` in ``results`` by those in ``update``."""
+    data, new = json.loads(results.read_text()), json.loads(update.read_text())
+    data["cells"] = [c for c in data["cells"] if c["method"] not in methods] + new["cells"]
+    data.setdefault("updated", []).append(
+        {"methods": methods, "date": datetime.now(timezone.utc).isoformat(timespec="seconds")})
+    atomic_write(results, json.dumps(data, indent=1).encode())
+
+
 def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str], set[str]]],
         args) -> dict:
     """Evaluate every group with each VO system; returns ``{system: results.json dict}``."""
@@ -88,12 +98,16 @@ def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str], set[s
         started = time.monotonic()
         for i, (path, degradations, skip) in enumerate(groups):
             sub = _share_cache(out, folder / f"group_{i}")
-            if args.resume and (sub / "results.json").is_file():
+            done = (sub / "results.json").is_file()
+            if args.resume and done and not args.update:
                 continue
-            evaluate([path], sub, methods=[m for m in methods if m not in skip],
-                     degradations=degradations, vo=system,
+            todo = [m for m in (args.update or methods) if m not in skip]
+            target = _share_cache(out, sub / "update") if args.update and done else sub
+            evaluate([path], target, methods=todo, degradations=degradations, vo=system,
                      trials=args.trials.get(system), jobs=args.jobs, timeout=args.timeout,
                      overwrite=True, **options)
+            if target is not sub:
+                _merge(sub / "results.json", target / "results.json", todo)
         merged: dict = {"cells": [], "sequences": [], "seconds": 0.0}
         for i in range(len(groups)):
             data = json.loads((folder / f"group_{i}" / "results.json").read_text())
@@ -197,6 +211,9 @@ def main() -> None:
     parser.add_argument("--judge", help="check this method against issue 10's goals")
     parser.add_argument("--resume", action="store_true",
                         help="keep row groups an earlier run finished (OUT/<vo>/group_N)")
+    parser.add_argument("--update", type=lambda text: text.split(","),
+                        help="re-run only these methods (e.g. a retrained model) in an earlier "
+                             "run's OUT and replace their cells")
     args = parser.parse_args()
     args.vo = [v.strip() for v in args.vo.split(",") if v.strip()]
     args.trials = {"dso": args.dso_trials, "orbslam3": args.orb_trials}
