@@ -161,6 +161,12 @@ def test_train_command_trains_tone_net(tmp_path, clean_images):
     assert result.exit_code == 0, result.output
     enhancer = tone_enhancer(str(out / "tone-net.npz"))
     assert enhancer(np.full((60, 80), 0.2, np.float32)).shape == (60, 80)
+    tuned = tmp_path / "tuned"
+    result = CliRunner().invoke(main, [*args[:5], str(tuned), "--steps", "1", "--batch-size",
+                                       "2", "--init", str(out / "tone-net.npz")])
+    assert result.exit_code == 0, result.output
+    _, card = load_weights(tuned / "tone-net.npz")
+    assert card["init"]["card"]["steps"] == 2 and card["steps"] == 1
 
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")

@@ -91,7 +91,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
         from ..tone.train import ToneOptions, train_tone
 
         options = ToneOptions(steps=steps, pairs=batch_size, lr=lr or ToneOptions.lr, seed=seed)
-        weights = train_tone(data, out, options, resume=resume, overwrite=overwrite)
+        weights = train_tone(data, out, options, init=init, resume=resume, overwrite=overwrite)
         click.echo(f"tone-net: {weights} ({steps} steps)")
         return
     from ..training.loop import StageOptions, train

@@ -31,7 +31,7 @@ from ..frames.atomic import atomic_path, atomic_write
 from ..progress import progress_bar
 from .data import collect_images, training_batch
 from .model import ToneNet
-from .weights import save_weights
+from .weights import load_weights, save_weights
 
 log = logging.getLogger("hdrvo")
 GRAD_SCALES = (1, 2, 4)
@@ -85,11 +85,12 @@ def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple[torch.T
 
 
 def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
-               resume: bool = False, overwrite: bool = False) -> Path:
+               init: Path | None = None, resume: bool = False, overwrite: bool = False) -> Path:
     """Train on the images under ``data``; writes ``out/checkpoint.pt``, ``out/log.csv`` and
     the weights ``out/tone-net.npz`` (also every ``save_every`` steps). Returns the weights.
 
-    Every 10th image (sorted order) is held out for validation.
+    ``init``: start from these tone-net weights (fine-tuning; their card's history is kept
+    under ``init``). Every 10th image (sorted order) is held out for validation.
     """
     out = Path(out)
     checkpoint = out / "checkpoint.pt"
@@ -104,6 +105,15 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     val_inputs, val_targets = _validation(val_images, options)
     torch.manual_seed(options.seed)
     net = ToneNet(options.width)
+    card: dict = {"training_data": str(data), "images": len(images),
+                  "options": dataclasses.asdict(options)}
+    if init is not None:
+        params, init_card = load_weights(init)
+        try:
+            net.load_state_dict({k: torch.from_numpy(v) for k, v in params.items()})
+        except RuntimeError as exc:
+            raise HdrvoError(f"--init {init}: {str(exc).splitlines()[0]}") from None
+        card["init"] = {"path": str(init), "card": init_card}
     opt = torch.optim.Adam(net.parameters(), lr=options.lr)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, options.lr, total_steps=options.steps,
                                                 pct_start=0.05)
@@ -120,8 +130,6 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
         step, history, seconds = state["step"], state["history"], state["seconds"]
         rng.bit_generator.state = state["numpy_rng"]
         gen.set_state(state["torch_rng"])
-    card = {"training_data": str(data), "images": len(images), "options":
-            dataclasses.asdict(options)}
 
     def save() -> Path:
         card.update(steps=step, samples=2 * step * options.pairs, seconds=round(seconds, 1),
