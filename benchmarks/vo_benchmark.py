@@ -101,8 +101,9 @@ def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str], set[s
             done = (sub / "results.json").is_file()
             if args.resume and done and not args.update:
                 continue
-            todo = [m for m in (args.update or methods) if m not in skip]
-            target = _share_cache(out, sub / "update") if args.update and done else sub
+            update = bool(args.update) and done
+            todo = [m for m in (args.update if update else methods) if m not in skip]
+            target = _share_cache(out, sub / "update") if update else sub
             evaluate([path], target, methods=todo, degradations=degradations, vo=system,
                      trials=args.trials.get(system), jobs=args.jobs, timeout=args.timeout,
                      overwrite=True, **options)
