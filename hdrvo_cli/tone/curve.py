@@ -21,7 +21,7 @@ import numpy as np
 
 LOW_H, LOW_W = 48, 64  # the network's view of any frame
 GRID_STRIDE = 4  # coefficient grid = view / 4: 12 x 16 cells
-EPS = 0.01  # offset inside the log: keeps black pixels finite and damps shadow noise
+EPS = 0.03  # offset inside the log: bounds the curve's slope at black (shadow noise gain)
 GAMMA_MIN, GAMMA_MAX = 0.3, 3.0
 LAYERS = ("conv1", "conv2", "conv3", "conv4", "conv5", "head")  # 3x3 convs, then 1x1 head
 STRIDES = {"conv2": 2, "conv3": 2}
