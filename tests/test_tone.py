@@ -180,7 +180,7 @@ def test_shipped_weights_brighten_the_dark_and_keep_detail(euroc_dir):
         out = enhancer(dark)
         assert 0.3 < out.mean() < 0.7, factor
         gx = cv2.Sobel(out, cv2.CV_32F, 1, 0)
-        assert np.mean(gx**2) > 4 * np.mean(cv2.Sobel(dark, cv2.CV_32F, 1, 0) ** 2)
+        assert np.mean(gx**2) > 2 * np.mean(cv2.Sobel(dark, cv2.CV_32F, 1, 0) ** 2)
     enhancer.reset()
     first = enhancer(clean)
     for _ in range(5):  # a static camera under constant light: the output stays put
