@@ -18,8 +18,6 @@ cells replaced, the others kept; its plots in ``OUT/<vo>/group_N/update/``).
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import math
 import os
@@ -31,7 +29,7 @@ from pathlib import Path
 
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.evaluate import evaluate
-from hdrvo_cli.frames.atomic import atomic_write
+from hdrvo_cli.frames.atomic import atomic_write, atomic_write_csv
 from hdrvo_cli.progress import log_to_stderr
 
 REPO = Path(__file__).resolve().parents[1]
@@ -237,9 +235,7 @@ def main() -> None:
     text = header + "\n\n" + markdown + ("\n```\n" + "\n".join(verdict) + "\n```\n"
                                          if verdict else "")
     atomic_write(args.out / "vo_benchmark.md", text.encode())
-    buffer = io.StringIO()
-    csv.writer(buffer, lineterminator="\n").writerows(csv_rows)
-    atomic_write(args.out / "vo_benchmark.csv", buffer.getvalue().encode())
+    atomic_write_csv(args.out / "vo_benchmark.csv", csv_rows[0], csv_rows[1:])
     payload = {"header": header, "methods": methods, "results": results, "judge": verdict}
     atomic_write(args.out / "vo_benchmark.json", json.dumps(payload, indent=1).encode())
     print(text)

@@ -25,9 +25,7 @@ every method over the ground truth above a tracked/lost timeline per method and 
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import itertools
 import json
 import logging
@@ -45,10 +43,10 @@ from .enhance import enhance_sequence, enhancer_options
 from .enhancers.registry import Enhancer, available_enhancers, create_enhancer
 from .errors import HdrvoError
 from .frames import Frame, open_sink, open_source
-from .frames.atomic import atomic_write
+from .frames.atomic import atomic_write, atomic_write_csv
 from .imageconv import to_uint
 from .lineplot import COLORS, line_plot
-from .modelfiles import models_dir
+from .modelfiles import shipped_weights
 from .progress import progress_bar
 from .vo.ate import AteResult, ate, tracked_mask
 from .vo.calib import Intrinsics, find_calibration, sequence_intrinsics
@@ -284,10 +282,7 @@ def _model_id(model: str) -> str:
     """Cache key of a model: its weights file's absolute path and modification time (a
     named network's shipped file, so retrained weights are not mistaken for the old ones),
     else the name."""
-    path = Path(model)
-    if model in available_enhancers():
-        path = next((models_dir() / f"{model}{suffix}" for suffix in (".pt", ".npz")
-                     if (models_dir() / f"{model}{suffix}").is_file()), path)
+    path = (shipped_weights(model) if model in available_enhancers() else None) or Path(model)
     if not path.is_file():
         return model
     return f"{path.resolve()}@{path.stat().st_mtime_ns}"
@@ -444,14 +439,6 @@ def _enhancers(models: dict[str, str], device: str) -> dict[str, Enhancer]:
     }
 
 
-def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(header)
-    writer.writerows([["" if v is None else v for v in row] for row in rows])
-    atomic_write(path, buffer.getvalue().encode())
-
-
 def _write_png(path: Path, image: np.ndarray) -> None:
     ok, data = cv2.imencode(".png", cv2.cvtColor(to_uint(image, 8), cv2.COLOR_RGB2BGR))
     if not ok:
@@ -463,14 +450,14 @@ def _write_outputs(report: EvaluationReport, extra: dict[str, Any]) -> None:
     out = report.out
     cells = [report.cells[s, m] for s in report.sequences for m in report.methods]
     fe_keys = list(cells[0].frontend)
-    _write_csv(
+    atomic_write_csv(
         out / "frontend.csv",
         ["sequence", "method", *fe_keys],
         [[c.sequence, c.method, *(c.frontend[k] for k in fe_keys)] for c in cells],
     )
     if report.vo:
         header = ["sequence", "method", "trials", "ok", "ate_rmse", "ate_percent"]
-        _write_csv(
+        atomic_write_csv(
             out / "vo.csv",
             [*header, "tracked_percent", "median_seconds"],
             [
@@ -489,7 +476,7 @@ def _write_outputs(report: EvaluationReport, extra: dict[str, Any]) -> None:
         )
     for metric in report.metrics():
         rows = report.table(metric)
-        _write_csv(
+        atomic_write_csv(
             out / f"table_{metric}.csv",
             ["sequence", *report.methods],
             [[s, *r] for s, r in zip(report.sequences, rows, strict=True)],

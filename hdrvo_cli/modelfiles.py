@@ -15,3 +15,10 @@ def models_dir() -> Path:
     if override:
         return Path(override)
     return (Path(__file__).resolve().parent / "weights").resolve()
+
+
+def shipped_weights(name: str) -> Path | None:
+    """The weights file a named network loads from (``models_dir() / <name>.pt`` or ``.npz``),
+    or None when there is none."""
+    return next((path for path in (models_dir() / f"{name}{suffix}" for suffix in (".pt", ".npz"))
+                 if path.is_file()), None)

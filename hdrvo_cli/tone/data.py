@@ -29,6 +29,7 @@ from ..imageconv import to_float, to_gray
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".pgm", ".ppm", ".bmp")
 CROP = (192, 256)  # (h, w): 4x the network's view, so training sees it exactly
 TARGET_CLIP, TARGET_TILES = 2.0, (4, 3)
+_TARGET_CLAHE = cv2.createCLAHE(TARGET_CLIP, TARGET_TILES)
 
 
 def collect_images(root: Path, min_side: int = 120) -> list[np.ndarray]:
@@ -52,8 +53,7 @@ def collect_images(root: Path, min_side: int = 120) -> list[np.ndarray]:
 
 def target(crop: np.ndarray) -> np.ndarray:
     """The training target for a clean ``(h, w)`` float32 [0, 1] crop (see module doc)."""
-    clahe = cv2.createCLAHE(TARGET_CLIP, TARGET_TILES)
-    return clahe.apply(np.rint(crop * 255).astype(np.uint8)).astype(np.float32) / 255.0
+    return _TARGET_CLAHE.apply(np.rint(crop * 255).astype(np.uint8)).astype(np.float32) / 255.0
 
 
 def random_crops(images: list[np.ndarray], count: int, rng: np.random.Generator) -> np.ndarray:

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
-from ..modelfiles import models_dir
+from ..modelfiles import models_dir, shipped_weights
 from .curve import apply_curve, coefficients, low_view
 from .weights import load_weights
 
@@ -63,8 +63,12 @@ def tone_enhancer(model: str | Path = NAME, threads: int | None = None, **_) -> 
         if threads < 1:
             raise HdrvoError(f"threads must be >= 1, got {threads}")
         cv2.setNumThreads(threads)
-    path = models_dir() / f"{NAME}.npz" if str(model) == NAME else Path(model)
-    if str(model) == NAME and not path.is_file():
-        raise HdrvoError(f"no trained weights for '{NAME}' yet: {path} not found")
+    if str(model) == NAME:
+        path = shipped_weights(NAME)
+        if path is None:
+            raise HdrvoError(f"no trained weights for '{NAME}' yet: no {NAME}.npz in "
+                             f"{models_dir()}")
+    else:
+        path = Path(model)
     params, card = load_weights(path)
     return ToneEnhancer(params, card)

@@ -15,7 +15,6 @@ on noisy dark inputs trades away) and TV the total variation of the coefficient 
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import json
 import logging
@@ -27,7 +26,7 @@ import torch
 import torch.nn.functional as F
 
 from ..errors import HdrvoError
-from ..frames.atomic import atomic_path, atomic_write
+from ..frames.atomic import atomic_path, atomic_write_csv
 from ..progress import progress_bar
 from .data import collect_images, training_batch
 from .model import ToneNet
@@ -141,7 +140,8 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
                    "torch_rng": gen.get_state(), "options": dataclasses.asdict(options)}
         with atomic_path(checkpoint) as tmp:
             torch.save(payload, tmp)
-        _write_log(out / "log.csv", history)
+        columns = list(history[-1])
+        atomic_write_csv(out / "log.csv", columns, [[row[k] for k in columns] for row in history])
         return weights
 
     with progress_bar(unit="steps/s") as bar:
@@ -168,14 +168,3 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
                 weights = save()
     return weights
 
-
-def _write_log(path: Path, history: list[dict]) -> None:
-    if not history:
-        return
-    import io
-
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(history[-1]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(history)
-    atomic_write(path, buffer.getvalue().encode())
