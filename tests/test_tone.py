@@ -3,6 +3,7 @@ the streaming state, training (resume is bit-identical) and the shipped weights.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -18,11 +19,12 @@ from hdrvo_cli.degrade import degrade_image
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.modelfiles import models_dir
 from hdrvo_cli.tone import train as tone_train
-from hdrvo_cli.tone.curve import LOW_H, LOW_W, apply_curve, coefficients, low_view
+from hdrvo_cli.tone.curve import LOW_H, LOW_W, apply_curve, coefficients, low_view, noise_map
+from hdrvo_cli.tone.data import CROP, training_batch
 from hdrvo_cli.tone.enhancer import ToneEnhancer, tone_enhancer
 from hdrvo_cli.tone.model import ToneNet
 from hdrvo_cli.tone.train import ToneOptions, train_tone
-from hdrvo_cli.tone.weights import load_weights, save_weights
+from hdrvo_cli.tone.weights import FORMAT, load_weights, save_weights
 
 SHIPPED = models_dir() / "tone-net.npz"
 
@@ -41,10 +43,10 @@ def test_numpy_inference_matches_the_torch_model(shape):
     image = np.random.default_rng(1).random(shape, dtype=np.float32)
     view = low_view(image)
     with torch.no_grad():
-        grid = net.grid(torch.from_numpy(view[:1])[None])[0].numpy()
+        grid = net.grid(torch.from_numpy(view)[None])[0].numpy()
         y_torch, _ = net(torch.from_numpy(image)[None, None])
     ours = coefficients(net.arrays(), view)
-    assert ours.shape == (2, LOW_H // 4, LOW_W // 4)
+    assert ours.shape == (3, LOW_H // 4, LOW_W // 4)
     np.testing.assert_allclose(ours, grid, atol=2e-5)
     if shape[0] % LOW_H == 0 and shape[1] % LOW_W == 0:  # torch's pooling == INTER_AREA here
         np.testing.assert_allclose(apply_curve(image, ours), y_torch[0, 0].numpy(), atol=2e-5)
@@ -63,6 +65,26 @@ def test_curve_is_monotone_and_keeps_every_edge():
     assert np.abs(np.diff(edge[:, :63], axis=1)).max() < 0.02
 
 
+def test_noise_map_measures_pixel_noise_not_smooth_content():
+    ramp = np.tile(np.linspace(0.1, 0.9, 256, dtype=np.float32), (192, 1))
+    assert noise_map(ramp).max() < 1e-4  # a linear ramp is no noise
+    noisy = ramp + np.random.default_rng(0).normal(0, 0.02, ramp.shape).astype(np.float32)
+    assert np.median(noise_map(noisy)) == pytest.approx(0.02, rel=0.1)
+
+
+def test_noise_pairs_share_lighting_and_lighting_pairs_do_not():
+    flat = [np.full((240, 320), 0.4, np.float32)]
+    inputs, targets = training_batch(flat, 16, np.random.default_rng(0),
+                                     torch.Generator().manual_seed(0))
+    assert inputs.shape == (32, 1, *CROP) and targets.shape == (16, 1, *CROP)
+    means = inputs.mean(dim=(1, 2, 3))
+    noise_gap = (means[:8] - means[16:24]).abs()
+    lighting_gap = (means[8:16] - means[24:]).abs()
+    assert noise_gap.max() < 0.01 < lighting_gap.median()
+    differ = (inputs[:8] != inputs[16:24]).float().mean(dim=(1, 2, 3))
+    assert differ.max() > 0.1  # fresh noise (pairs that are not fully clipped differ)
+
+
 def test_weights_round_trip_and_bad_files(tmp_path):
     net = _random_net()
     path = save_weights(tmp_path / "t.npz", net, {"note": "test"})
@@ -73,12 +95,16 @@ def test_weights_round_trip_and_bad_files(tmp_path):
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     np.savez(tmp_path / "nocard.npz", a=np.zeros(3))
     np.savez(tmp_path / "pickled.npz", card=np.array([{"x": 1}], dtype=object))
-    arrays = {**net.arrays(), "card": np.array('{"format": "hdrvo-tone/1"}')}
+    arrays = {**net.arrays(), "card": np.array(json.dumps({"format": FORMAT}))}
     arrays.pop("head.bias")
     np.savez(tmp_path / "short.npz", **arrays)
-    for name in ("junk", "nocard", "pickled", "short", "missing"):
+    old = {**net.arrays(), "card": np.array(json.dumps({"format": "hdrvo-tone/1"}))}
+    np.savez(tmp_path / "old.npz", **old)
+    for name in ("junk", "nocard", "pickled", "short", "old", "missing"):
         with pytest.raises(HdrvoError):
             load_weights(tmp_path / f"{name}.npz")
+    with pytest.raises(HdrvoError, match="retrain"):
+        load_weights(tmp_path / "old.npz")
 
 
 def test_enhance_with_a_bad_npz_is_one_line(tmp_path, euroc_dir):

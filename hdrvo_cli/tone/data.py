@@ -1,19 +1,21 @@
 """Training samples for tone-net, made on the fly from well-exposed images.
 
-Each sample is a random crop of a clean image, *captured again* twice under random hard
-lighting by a sensor model in linear space (as :mod:`hdrvo_cli.degrade` does, but randomized
-and batched in torch): global exposure from 1/100 to 6x, and on part of the samples a
-spatially varying exposure (a light going out around a random point, or a smooth random
-field), shot and read noise, a random full well, clipping, a random camera response
-(gamma 1.8-2.6) and, on half of the samples, one of the paper's 12 gamma x contrast
-conditions, then 8-bit quantization. The target is the clean crop with a fixed local
-contrast enhancement (CLAHE, clip 2, 4 x 3 tiles): the look that feature VO likes, computed
-from the *clean* image, so every capture of a crop shares one target (invariance to
-lighting is what direct VO needs) and noise is never part of it.
+Each sample is a random crop of a clean image, *captured again* twice by a sensor model in
+linear space (as :mod:`hdrvo_cli.degrade` does, but randomized and batched in torch), under
+the same or under independent random hard lighting, always with fresh noise: global
+exposure from 1/100 to 6x, and on part of the samples a spatially varying exposure (a light
+going out around a random point, or a smooth random field), shot and read noise, a random
+full well, clipping, a random camera response (gamma 1.8-2.6) and, on half of the samples,
+one of the paper's 12 gamma x contrast conditions, then 8-bit quantization.
+The target is the clean crop with a fixed local contrast enhancement (CLAHE, clip 2, 4 x 3
+tiles): the look that feature VO likes, computed from the *clean* image, so every capture
+of a crop shares one target (invariance to lighting is what direct VO needs) and noise is
+never part of it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -92,10 +94,35 @@ def _light_off(count: int, h: int, w: int, gen: torch.Generator) -> torch.Tensor
     return (1 - fraction * (ambient + (1 - ambient) * blob))[:, None]
 
 
-def capture(clean: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
-    """Re-capture ``(B, 1, h, w)`` clean float32 [0, 1] crops under random lighting (see the
-    module doc) -> ``(B, 1, h, w)`` float32 8-bit levels in [0, 1]."""
-    b, _, h, w = clean.shape
+@dataclasses.dataclass
+class Lighting:
+    """Per-sample capture settings, tensors of leading size ``B``: ``exposure`` ``(B, 1, h, w)``
+    factors, ``full_well`` and ``read_noise`` (electrons), ``response`` exponent, and the
+    paper's condition ``gamma`` / ``contrast`` (1 / 1 where none was drawn)."""
+
+    exposure: torch.Tensor
+    full_well: torch.Tensor
+    read_noise: torch.Tensor
+    response: torch.Tensor
+    gamma: torch.Tensor
+    contrast: torch.Tensor
+
+    def where(self, mask: torch.Tensor, other: Lighting) -> Lighting:
+        """These settings, with ``other``'s where ``mask`` ``(B,)`` is true."""
+        def pick(mine: torch.Tensor, theirs: torch.Tensor) -> torch.Tensor:
+            return torch.where(mask.view(-1, *[1] * (mine.dim() - 1)), theirs, mine)
+
+        return Lighting(**{f.name: pick(getattr(self, f.name), getattr(other, f.name))
+                           for f in dataclasses.fields(self)})
+
+    def cat(self, other: Lighting) -> Lighting:
+        """These settings followed by ``other``'s (``B + B'`` samples)."""
+        return Lighting(**{f.name: torch.cat([getattr(self, f.name), getattr(other, f.name)])
+                           for f in dataclasses.fields(self)})
+
+
+def random_lighting(b: int, h: int, w: int, gen: torch.Generator) -> Lighting:
+    """``b`` random hard capture settings for ``(h, w)`` crops (see the module doc)."""
     u = torch.rand(b, 8, generator=gen)
     log_exposure = math.log(0.01) + (math.log(6.0) - math.log(0.01)) * u[:, 0]
     exposure = torch.exp(log_exposure)[:, None, None, None].expand(b, 1, h, w).clone()
@@ -106,29 +133,45 @@ def capture(clean: torch.Tensor, gen: torch.Generator) -> torch.Tensor:
         exposure[off] *= _light_off(int(off.sum()), h, w, gen)
     if field.any():
         exposure[field] *= torch.exp(_smooth_field(int(field.sum()), h, w, gen))
-    full_well = (10 ** (3.0 + u[:, 2]))[:, None, None, None]  # 1,000-10,000 electrons
-    read_noise = (1.0 + 5.0 * u[:, 3])[:, None, None, None]
-    electrons = clean.clamp(0, 1) ** 2.2 * exposure * full_well
-    noise = torch.randn(electrons.shape, generator=gen)
-    electrons = electrons + noise * torch.sqrt(electrons + read_noise**2)
-    value = (electrons / full_well).clamp(0, 1) ** (1.0 / (1.8 + 0.8 * u[:, 4]))[
-        :, None, None, None
-    ]
+    gamma, contrast = torch.ones(b), torch.ones(b)
     conditioned = u[:, 5] < 0.5
     if conditioned.any():
         picks = (u[conditioned, 6] * len(CONDITIONS)).long().clamp(max=len(CONDITIONS) - 1)
-        gamma = torch.tensor([CONDITIONS[i][0] for i in picks])[:, None, None, None]
-        contrast = torch.tensor([CONDITIONS[i][1] for i in picks])[:, None, None, None]
-        value[conditioned] = (0.5 + contrast * (value[conditioned] ** gamma - 0.5)).clamp(0, 1)
-    return torch.round(value * 255.0) / 255.0
+        gamma[conditioned] = torch.tensor([CONDITIONS[i][0] for i in picks])
+        contrast[conditioned] = torch.tensor([CONDITIONS[i][1] for i in picks])
+    return Lighting(exposure=exposure,
+                    full_well=10 ** (3.0 + u[:, 2]),  # 1,000-10,000 electrons
+                    read_noise=1.0 + 5.0 * u[:, 3], response=1.0 / (1.8 + 0.8 * u[:, 4]),
+                    gamma=gamma, contrast=contrast)
+
+
+def capture(clean: torch.Tensor, lighting: Lighting, gen: torch.Generator) -> torch.Tensor:
+    """Capture ``(B, 1, h, w)`` clean float32 [0, 1] crops under ``lighting``, with fresh
+    noise from ``gen`` -> ``(B, 1, h, w)`` float32 8-bit levels in [0, 1]."""
+    def per_sample(t: torch.Tensor) -> torch.Tensor:
+        return t[:, None, None, None]
+
+    full_well = per_sample(lighting.full_well)
+    electrons = clean.clamp(0, 1) ** 2.2 * lighting.exposure * full_well
+    noise = torch.randn(electrons.shape, generator=gen)
+    electrons = electrons + noise * torch.sqrt(electrons + per_sample(lighting.read_noise) ** 2)
+    value = (electrons / full_well).clamp(0, 1) ** per_sample(lighting.response)
+    value = 0.5 + per_sample(lighting.contrast) * (value ** per_sample(lighting.gamma) - 0.5)
+    return torch.round(value.clamp(0, 1) * 255.0) / 255.0
 
 
 def training_batch(
     images: list[np.ndarray], pairs: int, rng: np.random.Generator, gen: torch.Generator
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """``(inputs, targets)``: ``(2 * pairs, 1, h, w)`` captures (two per crop, the second half
-    pairing with the first) and ``(pairs, 1, h, w)`` targets, float32 [0, 1]."""
+    pairing with the first) and ``(pairs, 1, h, w)`` targets, float32 [0, 1]. The first
+    ``pairs // 2`` pairs are *noise pairs* (the same lighting, fresh noise: their difference
+    is the noise the output carries), the others *lighting pairs* (independent lighting)."""
     crops = random_crops(images, pairs, rng)
     targets = torch.from_numpy(np.stack([target(c) for c in crops]))[:, None]
     clean = torch.from_numpy(crops)[:, None]
-    return capture(torch.cat([clean, clean]), gen), targets
+    h, w = CROP
+    first, second = random_lighting(pairs, h, w, gen), random_lighting(pairs, h, w, gen)
+    second = second.where(torch.arange(pairs) < pairs // 2, first)
+    return capture(torch.cat([clean, clean]), first.cat(second), gen), targets
+

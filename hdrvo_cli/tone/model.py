@@ -8,14 +8,29 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .curve import EPS, GAMMA_MAX, GAMMA_MIN, LAYERS, LOW_H, LOW_W, STRIDES
+from .curve import (
+    COEFFICIENTS,
+    EPS_MAX,
+    EPS_MIN,
+    GAMMA_MAX,
+    GAMMA_MIN,
+    LAYERS,
+    LOW_H,
+    LOW_W,
+    NOISE_FLOOR,
+    NOISE_KERNEL,
+    NOISE_SCALE,
+    STRIDES,
+    VIEW_EPS,
+)
 
 ARCHITECTURE = "tone-net"
 
 
 class ToneNet(nn.Module):
     """``forward(x)``: ``(B, 1, H, W)`` float32 [0, 1] -> ``(y, grid)`` with ``y``
-    ``(B, 1, H, W)`` in (0, 1) and ``grid`` ``(B, 2, LOW_H / 4, LOW_W / 4)`` (beta, gamma).
+    ``(B, 1, H, W)`` in (0, 1) and ``grid`` ``(B, 3, LOW_H / 4, LOW_W / 4)`` (beta, gamma,
+    eps).
 
     ``width``: channels of the first layer (the others use twice as many); about 39k
     parameters at the default 16.
@@ -25,32 +40,42 @@ class ToneNet(nn.Module):
         super().__init__()
         self.config = {"width": width}
         c, c2 = width, 2 * width
-        channels = {"conv1": (2, c), "conv2": (c, c2), "conv3": (c2, c2), "conv4": (c2, c2),
+        channels = {"conv1": (3, c), "conv2": (c, c2), "conv3": (c2, c2), "conv4": (c2, c2),
                     "conv5": (c2, c2)}
         for name, (cin, cout) in channels.items():
             setattr(self, name, nn.Conv2d(cin, cout, 3, stride=STRIDES.get(name, 1), padding=1))
         self.glob = nn.Linear(c2, c2)
-        self.head = nn.Conv2d(c2, 2, 1)
-        with torch.no_grad():  # start as a mild global curve: gamma ~1.25, sigma ~0.4
+        self.head = nn.Conv2d(c2, COEFFICIENTS, 1)
+        with torch.no_grad():  # start as a mild global curve: gamma ~1.25, sigma ~0.4, eps 0.03
             self.head.weight.mul_(0.1)
-            self.head.bias.copy_(torch.tensor([1.2, -0.6]))
+            self.head.bias.copy_(torch.tensor([1.2, -0.6, -2.17]))
 
-    def grid(self, low: torch.Tensor) -> torch.Tensor:
-        """``(B, 1, LOW_H, LOW_W)`` view -> ``(B, 2, LOW_H / 4, LOW_W / 4)`` coefficients."""
-        h = torch.cat([low, torch.log(low + EPS)], 1)
+    @staticmethod
+    def view(x: torch.Tensor) -> torch.Tensor:
+        """``(B, 1, H, W)`` frames -> ``(B, 3, LOW_H, LOW_W)`` view, as :func:`curve.low_view`
+        (equal where ``H, W`` are multiples of ``LOW_H, LOW_W``)."""
+        low = F.adaptive_avg_pool2d(x, (LOW_H, LOW_W))
+        kernel = torch.from_numpy(NOISE_KERNEL)[None, None].to(x.dtype)
+        response = F.conv2d(F.pad(x, (1, 1, 1, 1), mode="reflect"), kernel).abs()
+        noise = F.adaptive_avg_pool2d(response, (LOW_H, LOW_W)) * NOISE_SCALE
+        return torch.cat([low, torch.log(low + VIEW_EPS), torch.log(noise + NOISE_FLOOR)], 1)
+
+    def grid(self, view: torch.Tensor) -> torch.Tensor:
+        """``(B, 3, LOW_H, LOW_W)`` view -> ``(B, 3, LOW_H / 4, LOW_W / 4)`` coefficients."""
+        h = view
         for name in LAYERS[:4]:
             h = F.relu(getattr(self, name)(h))
         context = self.glob(h.mean(dim=(2, 3)))
         h = F.relu(self.conv5(h) + context[:, :, None, None])
-        beta, gamma = self.head(h).float().unbind(1)
+        beta, gamma, eps = self.head(h).float().unbind(1)
         gamma = GAMMA_MIN + (GAMMA_MAX - GAMMA_MIN) * torch.sigmoid(gamma)
-        return torch.stack([beta, gamma], 1)
+        eps = EPS_MIN + (EPS_MAX - EPS_MIN) * torch.sigmoid(eps)
+        return torch.stack([beta, gamma, eps], 1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        low = F.adaptive_avg_pool2d(x, (LOW_H, LOW_W))
-        grid = self.grid(low)
+        grid = self.grid(self.view(x))
         up = F.interpolate(grid, size=x.shape[-2:], mode="bilinear", align_corners=False)
-        y = torch.sigmoid(up[:, :1] + up[:, 1:] * torch.log(x.float() + EPS))
+        y = torch.sigmoid(up[:, :1] + up[:, 1:2] * torch.log(x.float() + up[:, 2:]))
         return y, grid
 
     def arrays(self) -> dict[str, np.ndarray]:

@@ -4,13 +4,16 @@ images (:mod:`hdrvo_cli.tone.data`), Adam, bf16 autocast on CPU, resumable check
 Loss per batch, for captures ``y_a, y_b`` of the same crops and their target ``t``::
 
     L1(y, t) + grad_weight * sum_s L1(d_s(y), d_s(t)) + invariance_weight * L1(y_a, y_b)
-    + smooth_weight * TV(grid)
+    + noise_weight * L1(y_a, y_a') + smooth_weight * TV(grid)
 
 with ``d_s`` the horizontal and vertical differences after 1x, 2x and 4x average pooling
 (local contrast and corners as the target has them: at 1x it penalizes amplified noise, at
 2x and 4x, where noise averages out, it asks for the target's contrast, which a plain L1
-on noisy dark inputs trades away) and TV the total variation of the coefficient grid
-(smooth curves change slowly as the camera moves).
+on noisy dark inputs trades away), ``y_a, y_b`` the lighting pairs (independent lighting:
+the output should not depend on it), ``y_a, y_a'`` the noise pairs (the same lighting and
+fresh noise: their difference is the noise the curve passes on, so this term is what keeps
+dark, noisy frames from turning into speckles) and TV the total variation of the
+coefficient grid (smooth curves change slowly as the camera moves).
 """
 
 from __future__ import annotations
@@ -46,6 +49,7 @@ class ToneOptions:
     width: int = 16
     grad_weight: float = 1.0
     invariance_weight: float = 0.5
+    noise_weight: float = 3.0
     smooth_weight: float = 0.05
     seed: int = 0
     save_every: int = 500
@@ -64,17 +68,19 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
         y, grid = net(inputs)
     y = y.float()
     pairs = targets.shape[0]
+    noisy = pairs // 2  # the first pairs share their lighting (data.training_batch)
     both = torch.cat([targets, targets])
     fit = F.l1_loss(y, both)
     grad = sum(F.l1_loss(_diffs(F.avg_pool2d(y, k)), _diffs(F.avg_pool2d(both, k)))
                for k in GRAD_SCALES)
-    invariance = F.l1_loss(y[:pairs], y[pairs:])
+    invariance = F.l1_loss(y[noisy:pairs], y[pairs + noisy:])
+    noise = F.l1_loss(y[:noisy], y[pairs:pairs + noisy])
     smooth = (grid[..., 1:, :] - grid[..., :-1, :]).abs().mean() + \
         (grid[..., :, 1:] - grid[..., :, :-1]).abs().mean()
     total = fit + options.grad_weight * grad + options.invariance_weight * invariance + \
-        options.smooth_weight * smooth
+        options.noise_weight * noise + options.smooth_weight * smooth
     parts = {"loss": total.item(), "fit": fit.item(), "grad": grad.item(),
-             "invariance": invariance.item(), "smooth": smooth.item()}
+             "invariance": invariance.item(), "noise": noise.item(), "smooth": smooth.item()}
     return total, parts
 
 
@@ -92,6 +98,9 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     under ``init``). Every 10th image (sorted order) is held out for validation.
     """
     out = Path(out)
+    if options.pairs < 2:
+        raise HdrvoError("tone-net needs --batch-size >= 2: each batch holds noise pairs and "
+                         "lighting pairs")
     checkpoint = out / "checkpoint.pt"
     if out.exists() and any(out.iterdir()) and not (resume or overwrite):
         raise HdrvoError(f"{out} is not empty; pass --resume to continue or --overwrite")

@@ -24,7 +24,7 @@ from .curve import LAYERS
 if TYPE_CHECKING:
     from .model import ToneNet
 
-FORMAT = "hdrvo-tone/1"
+FORMAT = "hdrvo-tone/2"  # 2: three-channel view (noise), three coefficients (eps)
 _KEYS = {f"{name}.{kind}" for name in (*LAYERS, "glob") for kind in ("weight", "bias")}
 
 
@@ -56,7 +56,11 @@ def load_weights(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
         card = json.loads(str(arrays.pop("card")))
     except (KeyError, ValueError):
         raise HdrvoError(f"{path} is not a tone-net weights file (no model card)") from None
-    if card.get("format") != FORMAT:
+    found = str(card.get("format", ""))
+    if found.startswith("hdrvo-tone/") and found != FORMAT:
+        raise HdrvoError(f"{path} is tone-net format {found!r}; this hdrvo reads {FORMAT!r} "
+                         "(a three-channel view and a per-cell shadow offset): retrain it")
+    if found != FORMAT:
         raise HdrvoError(f"{path} is not a tone-net weights file (no '{FORMAT}' header)")
     if set(arrays) != _KEYS or any(a.dtype != np.float32 for a in arrays.values()):
         raise HdrvoError(f"{path}: parameters do not fit tone-net")
