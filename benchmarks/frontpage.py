@@ -4,7 +4,7 @@ and tracked/lost over time). Runs ``hdrvo evaluate`` for that row, stacks its tw
 ``docs/img/frontpage.png``.
 
     python benchmarks/frontpage.py --dso-bin ~/dso-build/dso/build/bin/dso_dataset \\
-        [--degrade exposure-ramp] [--out /tmp/frontpage]
+        [--degrade dark] [--out /tmp/frontpage]
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def stack(paths: list[Path]) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--dso-bin", default=os.environ.get("HDRVO_DSO_BIN"))
-    parser.add_argument("--degrade", default="exposure-ramp")
+    parser.add_argument("--degrade", default="dark")
     parser.add_argument("--methods", default="none,clahe,tone-net")
     parser.add_argument("--out", type=Path, default=Path("/tmp/hdrvo_frontpage"))
     args = parser.parse_args()

@@ -189,10 +189,16 @@ def test_train_command_trains_tone_net(tmp_path, clean_images):
     assert enhancer(np.full((60, 80), 0.2, np.float32)).shape == (60, 80)
     tuned = tmp_path / "tuned"
     result = CliRunner().invoke(main, [*args[:5], str(tuned), "--steps", "1", "--batch-size",
-                                       "2", "--init", str(out / "tone-net.npz")])
+                                       "2", "--init", str(out / "tone-net.npz"),
+                                       "--noise-weight", "0.5"])
     assert result.exit_code == 0, result.output
     _, card = load_weights(tuned / "tone-net.npz")
     assert card["init"]["card"]["steps"] == 2 and card["steps"] == 1
+    assert card["options"]["noise_weight"] == 0.5
+    assert card["init"]["card"]["options"]["noise_weight"] == ToneOptions.noise_weight
+    result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "one"), "--steps", "1",
+                                       "--batch-size", "1"])
+    assert result.exit_code == 2 and "--batch-size >= 2" in result.output
 
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")
