@@ -22,8 +22,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-LOW_H, LOW_W = 48, 64  # the network's view of any frame
-GRID_STRIDE = 4  # coefficient grid = view / 4: 12 x 16 cells
+LOW_H, LOW_W = 48, 64  # the network's view of any frame; its coefficient grid is 12 x 16
 VIEW_EPS = 0.03  # offset inside the view's log
 NOISE_FLOOR = 1.0 / 512  # offset inside the noise channel's log (8-bit quantization noise)
 # Immerkaer's noise estimator: a kernel blind to linear structure; sigma ~ NOISE_SCALE * |I * K|
@@ -81,7 +80,7 @@ def coefficients(params: dict[str, np.ndarray], view: np.ndarray) -> np.ndarray:
     ``eps`` (in ``[EPS_MIN, EPS_MAX]``).
 
     ``params`` maps ``<layer>.weight`` / ``<layer>.bias`` (and ``glob.*`` for the global
-    context vector) to float32 arrays, as written by :func:`hdrvo_cli.tone.weights.save`.
+    context vector) to float32 arrays, as written by :func:`hdrvo_cli.tone.weights.save_weights`.
     """
     h = view
     for name in LAYERS[:4]:

@@ -174,4 +174,3 @@ def training_batch(
     first, second = random_lighting(pairs, h, w, gen), random_lighting(pairs, h, w, gen)
     second = second.where(torch.arange(pairs) < pairs // 2, first)
     return capture(torch.cat([clean, clean]), first.cat(second), gen), targets
-

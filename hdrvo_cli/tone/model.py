@@ -32,7 +32,7 @@ class ToneNet(nn.Module):
     ``(B, 1, H, W)`` in (0, 1) and ``grid`` ``(B, 3, LOW_H / 4, LOW_W / 4)`` (beta, gamma,
     eps).
 
-    ``width``: channels of the first layer (the others use twice as many); about 39k
+    ``width``: channels of the first layer (the others use twice as many); 33,987
     parameters at the default 16.
     """
 
