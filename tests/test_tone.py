@@ -85,6 +85,23 @@ def test_noise_pairs_share_lighting_and_lighting_pairs_do_not():
     assert differ.max() > 0.1  # fresh noise (pairs that are not fully clipped differ)
 
 
+def test_noise_margin_makes_small_noise_free_and_keeps_the_excess():
+    class Echo(torch.nn.Module):  # outputs its input: the noise term sees the capture noise
+        def forward(self, x):
+            return x, torch.zeros(x.shape[0], 3, 2, 2)
+
+    base = torch.rand(4, 1, 16, 16)
+    noise = torch.full_like(base, 0.01)
+    noise[0, 0, 0, 0] = 0.1  # one large noise difference
+    inputs = torch.cat([base, base + noise])
+    targets = base
+    parts = {m: tone_train.tone_loss(Echo(), inputs, targets, ToneOptions(noise_margin=m))[1]
+             for m in (0.0, 0.02)}
+    n = base[:2].numel()  # the noise pairs are the first half of the pairs
+    assert parts[0.0]["noise"] == pytest.approx((0.01 * (n - 1) + 0.1) / n, rel=1e-4)
+    assert parts[0.02]["noise"] == pytest.approx(0.08 / n, rel=1e-3)
+
+
 def test_weights_round_trip_and_bad_files(tmp_path):
     net = _random_net()
     path = save_weights(tmp_path / "t.npz", net, {"note": "test"})
@@ -190,11 +207,12 @@ def test_train_command_trains_tone_net(tmp_path, clean_images):
     tuned = tmp_path / "tuned"
     result = CliRunner().invoke(main, [*args[:5], str(tuned), "--steps", "1", "--batch-size",
                                        "2", "--init", str(out / "tone-net.npz"),
-                                       "--noise-weight", "0.5"])
+                                       "--noise-weight", "0.5", "--noise-margin", "2.55"])
     assert result.exit_code == 0, result.output
     _, card = load_weights(tuned / "tone-net.npz")
     assert card["init"]["card"]["steps"] == 2 and card["steps"] == 1
     assert card["options"]["noise_weight"] == 0.5
+    assert card["options"]["noise_margin"] == pytest.approx(0.01)
     assert card["init"]["card"]["options"]["noise_weight"] == ToneOptions.noise_weight
     result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "one"), "--steps", "1",
                                        "--batch-size", "1"])

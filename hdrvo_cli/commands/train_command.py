@@ -70,6 +70,9 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--noise-weight", default=3.0, show_default=True, type=click.FloatRange(0),
               help="tone-net: weight of the noise term (outputs of two captures that differ "
                    "only by sensor noise).")
+@click.option("--noise-margin", default=0.0, show_default=True, type=click.FloatRange(0, 255),
+              help="tone-net: noise below this many 8-bit gray levels (per pixel, between "
+                   "the two captures) is free; only the excess is weighted.")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option("--threads", type=click.IntRange(1), help="torch CPU threads (default: torch's).")
@@ -80,7 +83,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             lr: float | None, steps: int, steps_per_epoch: int | None, val_fraction: float,
             val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
-            seed: int,
+            noise_margin: float, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
     every image under DATA (well-exposed frames), captured anew under random lighting.
@@ -95,7 +98,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
         from ..tone.train import ToneOptions, train_tone
 
         options = ToneOptions(steps=steps, pairs=batch_size, lr=lr or ToneOptions.lr,
-                              noise_weight=noise_weight, seed=seed)
+                              noise_weight=noise_weight,
+                              noise_margin=noise_margin / 255, seed=seed)
         weights = train_tone(data, out, options, init=init, resume=resume, overwrite=overwrite)
         click.echo(f"tone-net: {weights} ({steps} steps)")
         return

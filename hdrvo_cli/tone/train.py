@@ -4,7 +4,7 @@ images (:mod:`hdrvo_cli.tone.data`), Adam, bf16 autocast on CPU, resumable check
 Loss per batch, for captures ``y_a, y_b`` of the same crops and their target ``t``::
 
     L1(y, t) + grad_weight * sum_s L1(d_s(y), d_s(t)) + invariance_weight * L1(y_a, y_b)
-    + noise_weight * L1(y_a, y_a') + smooth_weight * TV(grid)
+    + noise_weight * mean(max(|y_a - y_a'| - noise_margin, 0)) + smooth_weight * TV(grid)
 
 with ``d_s`` the horizontal and vertical differences after 1x, 2x and 4x average pooling
 (local contrast and corners as the target has them: at 1x it penalizes amplified noise, at
@@ -12,8 +12,11 @@ with ``d_s`` the horizontal and vertical differences after 1x, 2x and 4x average
 on noisy dark inputs trades away), ``y_a, y_b`` the lighting pairs (independent lighting:
 the output should not depend on it), ``y_a, y_a'`` the noise pairs (the same lighting and
 fresh noise: their difference is the noise the curve passes on, so this term is what keeps
-dark, noisy frames from turning into speckles) and TV the total variation of the
-coefficient grid (smooth curves change slowly as the camera moves).
+dark, noisy frames from turning into speckles; with ``noise_margin`` > 0 only the noise above
+that amplitude costs, since VO ignores small noise — DSO's photometric residual is Huber
+beyond 9 gray levels, ORB's FAST corners need 7-20 — and is broken by large noise) and TV
+the total variation of the coefficient grid (smooth curves change slowly as the camera
+moves).
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ class ToneOptions:
     grad_weight: float = 1.0
     invariance_weight: float = 0.5
     noise_weight: float = 3.0
+    noise_margin: float = 0.0  # [0, 1]: per-pixel noise differences below this are free
     smooth_weight: float = 0.05
     seed: int = 0
     save_every: int = 500
@@ -74,7 +78,7 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
     grad = sum(F.l1_loss(_diffs(F.avg_pool2d(y, k)), _diffs(F.avg_pool2d(both, k)))
                for k in GRAD_SCALES)
     invariance = F.l1_loss(y[noisy:pairs], y[pairs + noisy:])
-    noise = F.l1_loss(y[:noisy], y[pairs:pairs + noisy])
+    noise = F.relu((y[:noisy] - y[pairs:pairs + noisy]).abs() - options.noise_margin).mean()
     smooth = (grid[..., 1:, :] - grid[..., :-1, :]).abs().mean() + \
         (grid[..., :, 1:] - grid[..., :, :-1]).abs().mean()
     total = fit + options.grad_weight * grad + options.invariance_weight * invariance + \
