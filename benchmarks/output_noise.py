@@ -1,7 +1,7 @@
 """Output noise and FAST corners per method: what a front-end sees in the enhanced frames.
 
-For every method and row (rpg_slider_depth as recorded and with degradations, plus the
-``hdrvo synth sequences`` test sequences where rendered), on every ``--every``-th frame:
+For every method and row of the VO benchmark (``benchmarks/vo_sequences.json``, the same
+frames and degradations; ``--rows`` picks them by name), on every ``--every``-th frame:
 the output's mean brightness (gray levels), its median noise level (Immerkaer's estimator,
 the one tone-net reads, in gray levels) and its FAST corners at thresholds 20 and 7
 (ORB-SLAM's initial and minimum thresholds; OpenCV FAST 9-16 with non-maximum suppression).
@@ -21,32 +21,34 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from vo_benchmark import REPO, rows
 
 from hdrvo_cli.degrade import degrade_frames, parse_degradation
 from hdrvo_cli.enhance import enhancer_options
 from hdrvo_cli.enhancers.registry import create_enhancer
+from hdrvo_cli.evaluate import SequenceSpec, sequence_specs
 from hdrvo_cli.frames import open_source
 from hdrvo_cli.tone.curve import noise_map
 
-REPO = Path(__file__).resolve().parents[1]
-SLIDER = REPO.parent / "shared" / "data" / "rpg_slider_depth"
-SYNTHETIC = REPO.parent / "data" / "testseq"
-ROWS = ("none", "dark", "exposure-ramp", "switch", "bright-switch", "low-texture")
+ROWS = ("rpg_slider_depth", "rpg_slider_depth+dark", "rpg_slider_depth+exposure-ramp",
+        "switch", "bright-switch", "low-texture")
 
 
-def row_images(row: str) -> list[np.ndarray] | None:
-    """The frames of ``row`` (``none`` = the slider as recorded, a degradation of the
-    slider, or a synthetic sequence's name); None where its folder is absent."""
-    if row in ("switch", "hdr1", "bright-switch", "low-texture"):
-        folder = SYNTHETIC / row
-    else:
-        folder = SLIDER
-    if not folder.is_dir():
-        return None
-    with open_source(folder) as source:
+def benchmark_rows() -> dict[str, SequenceSpec]:
+    """The VO benchmark's rows (``benchmarks/vo_sequences.json``, those present), by name."""
+    specs = {}
+    for path, degradations, _ in rows(REPO / "benchmarks" / "vo_sequences.json"):
+        for spec in sequence_specs([path], degradations=degradations):
+            specs[spec.name] = spec
+    return specs
+
+
+def row_images(spec: SequenceSpec) -> list[np.ndarray]:
+    """The frames of a row as the benchmark feeds them (degradations with its seed, 0)."""
+    with open_source(spec.origin) as source:
         frames = list(source)
-    if folder == SLIDER and row != "none":
-        name, params = parse_degradation(row)
+    if spec.degradation:
+        name, params = parse_degradation(spec.degradation)
         frames = list(degrade_frames(frames, name, count=len(frames), **params))
     return [f.image for f in frames]
 
@@ -72,17 +74,18 @@ def main() -> None:
     parser.add_argument("--rows", default=",".join(ROWS))
     parser.add_argument("--every", type=int, default=8, help="sample every N-th frame")
     args = parser.parse_args()
-    print(f"{'row':<15}{'method':<14}{'mean':>7}{'noise':>7}{'FAST20':>8}{'FAST7':>8}")
+    specs = benchmark_rows()
+    print(f"{'row':<32}{'method':<14}{'mean':>7}{'noise':>7}{'FAST20':>8}{'FAST7':>8}")
     for row in [r.strip() for r in args.rows.split(",") if r.strip()]:
-        images = row_images(row)
-        if images is None:
-            print(f"{row:<15}skipped: not found (see docs/vo-benchmark.md)")
+        if row not in specs:
+            print(f"{row:<32}skipped: not a present row of the VO benchmark "
+                  "(see docs/vo-benchmark.md)")
             continue
+        images = row_images(specs[row])
         for model in [m.strip() for m in args.methods.split(",") if m.strip()]:
             mean, noise, strict, loose = stats(model, images, args.every)
             label = Path(model).parent.name if model.endswith(".npz") else model
-            print(f"{row:<15}{label:<14}{mean:>7.1f}{noise:>7.2f}{strict:>8.0f}{loose:>8.0f}")
-
+            print(f"{row:<32}{label:<14}{mean:>7.1f}{noise:>7.2f}{strict:>8.0f}{loose:>8.0f}")
 
 if __name__ == "__main__":
     main()
