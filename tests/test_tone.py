@@ -17,11 +17,11 @@ from click.testing import CliRunner
 from hdrvo_cli.cli import main
 from hdrvo_cli.degrade import degrade_image
 from hdrvo_cli.errors import HdrvoError
-from hdrvo_cli.modelfiles import models_dir
+from hdrvo_cli.modelfiles import VARIANTS, models_dir
 from hdrvo_cli.tone import train as tone_train
 from hdrvo_cli.tone.curve import LOW_H, LOW_W, apply_curve, coefficients, low_view, noise_map
 from hdrvo_cli.tone.data import CROP, training_batch
-from hdrvo_cli.tone.enhancer import ToneEnhancer, tone_enhancer
+from hdrvo_cli.tone.enhancer import DEFAULT_PROFILE, PROFILES, ToneEnhancer, tone_enhancer
 from hdrvo_cli.tone.model import ToneNet
 from hdrvo_cli.tone.train import ToneOptions, train_tone
 from hdrvo_cli.tone.weights import FORMAT, load_weights, save_weights
@@ -29,9 +29,9 @@ from hdrvo_cli.tone.weights import FORMAT, load_weights, save_weights
 SHIPPED = models_dir() / "tone-net.npz"
 
 
-def _random_net(seed: int = 0) -> ToneNet:
+def _random_net(seed: int = 0, profiles: bool = False) -> ToneNet:
     torch.manual_seed(seed)
-    net = ToneNet()
+    net = ToneNet(profiles=profiles)
     with torch.no_grad():  # a non-trivial grid: spread the head's outputs
         net.head.weight.normal_(0, 0.3)
     return net
@@ -50,6 +50,46 @@ def test_numpy_inference_matches_the_torch_model(shape):
     np.testing.assert_allclose(ours, grid, atol=2e-5)
     if shape[0] % LOW_H == 0 and shape[1] % LOW_W == 0:  # torch's pooling == INTER_AREA here
         np.testing.assert_allclose(apply_curve(image, ours), y_torch[0, 0].numpy(), atol=2e-5)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_numpy_inference_matches_the_torch_model_with_profiles(profile):
+    net = _random_net(2, profiles=True)
+    with torch.no_grad():
+        net.conv1.weight[:, 3].normal_(0, 1.0)  # make the tolerance channel matter
+    image = np.random.default_rng(2).random((192, 256), dtype=np.float32)
+    enhancer = ToneEnhancer(net.arrays(), profile=profile)
+    tolerance = torch.tensor([PROFILES[profile]])
+    with torch.no_grad():
+        y_torch, grid = net(torch.from_numpy(image)[None, None], tolerance)
+    np.testing.assert_allclose(enhancer.grid(image), grid[0].numpy(), atol=2e-5)
+    enhancer.reset()
+    np.testing.assert_allclose(enhancer(image), y_torch[0, 0].numpy(), atol=2e-5)
+
+
+def test_profiles_change_the_output_and_need_a_network_that_has_them():
+    image = np.random.default_rng(3).random((96, 128), dtype=np.float32)
+    net = _random_net(4, profiles=True)
+    with torch.no_grad():
+        net.conv1.weight[:, 3].normal_(0, 1.0)
+    outputs = {p: ToneEnhancer(net.arrays(), profile=p)(image) for p in PROFILES}
+    assert np.abs(outputs["direct"] - outputs["feature"]).mean() > 1e-3
+    np.testing.assert_array_equal(ToneEnhancer(net.arrays())(image), outputs[DEFAULT_PROFILE])
+    plain = _random_net(4).arrays()
+    with pytest.raises(HdrvoError, match="no profiles"):
+        ToneEnhancer(plain, profile="feature")
+    with pytest.raises(HdrvoError, match="unknown tone-net profile 'loud'"):
+        ToneEnhancer(net.arrays(), profile="loud")
+    with pytest.raises(ValueError, match="tolerance"):
+        net(torch.from_numpy(image)[None, None])
+    assert {profile for _, profile in VARIANTS.values()} <= set(PROFILES)
+
+
+def test_profile_noise_weight_goes_from_direct_to_feature():
+    options = ToneOptions(noise_weight=3.0, feature_noise_weight=0.5)
+    weights = tone_train.noise_weights(options, torch.tensor([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(weights.numpy(), [3.0, 1.75, 0.5])
+    assert float(tone_train.noise_weights(ToneOptions(noise_weight=2.0), None)) == 2.0
 
 
 def test_curve_is_monotone_and_keeps_every_edge():
@@ -87,7 +127,7 @@ def test_noise_pairs_share_lighting_and_lighting_pairs_do_not():
 
 def test_noise_margin_makes_small_noise_free_and_keeps_the_excess():
     class Echo(torch.nn.Module):  # outputs its input: the noise term sees the capture noise
-        def forward(self, x):
+        def forward(self, x, tolerance=None):
             return x, torch.zeros(x.shape[0], 3, 2, 2)
 
     base = torch.rand(4, 1, 16, 16)
@@ -217,6 +257,19 @@ def test_train_command_trains_tone_net(tmp_path, clean_images):
     result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "one"), "--steps", "1",
                                        "--batch-size", "1"])
     assert result.exit_code == 2 and "--batch-size >= 2" in result.output
+
+
+def test_train_command_trains_profiles(tmp_path, clean_images):
+    out = tmp_path / "profiles"  # 20 steps: a warm-up of exactly one step divided by zero
+    result = CliRunner().invoke(main, ["train", str(clean_images), "-m", "tone-net", "-o",
+                                       str(out), "--steps", "20", "--batch-size", "2",
+                                       "--feature-noise-weight", "0.5"])
+    assert result.exit_code == 0, result.output
+    params, card = load_weights(out / "tone-net.npz")
+    assert card["config"]["profiles"] and card["options"]["feature_noise_weight"] == 0.5
+    assert params["conv1.weight"].shape[1] == 4
+    image = np.full((60, 80), 0.1, np.float32)
+    assert tone_enhancer(str(out / "tone-net.npz"), profile="direct")(image).shape == (60, 80)
 
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")

@@ -19,8 +19,10 @@ from .params import device_option
     default="tone-net",
     show_default=True,
     metavar="NAME|PATH",
-    help="Enhancer: tone-net (hdrvo's network, best on the VO benchmark), none, normalize, "
-    "ghe, clahe, small-cnn, small-lstm, ft-cnn, ft-lstm, or a weights file (.pt, .npz).",
+    help="Enhancer: tone-net (hdrvo's network, best on the VO benchmark; tone-net-direct / "
+    "tone-net-feature: tuned for direct VO such as DSO / feature VO such as ORB-SLAM), none, "
+    "normalize, ghe, clahe, small-cnn, small-lstm, ft-cnn, ft-lstm, or a weights file "
+    "(.pt, .npz).",
 )
 @click.option(
     "--clip-limit",

@@ -73,6 +73,11 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--noise-margin", default=0.0, show_default=True, type=click.FloatRange(0, 255),
               help="tone-net: noise below this many 8-bit gray levels (per pixel, between "
                    "the two captures) is free; only the excess is weighted.")
+@click.option("--feature-noise-weight", type=click.FloatRange(0), metavar="W",
+              help="tone-net: train profiles, one network for direct and feature VO: each "
+                   "sample draws a noise tolerance the network sees, weighting noise from "
+                   "--noise-weight (direct) to W (feature); pick one at run time with "
+                   "`hdrvo enhance --profile`.")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option("--threads", type=click.IntRange(1), help="torch CPU threads (default: torch's).")
@@ -83,7 +88,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             lr: float | None, steps: int, steps_per_epoch: int | None, val_fraction: float,
             val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
-            noise_margin: float, seed: int,
+            noise_margin: float, feature_noise_weight: float | None, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
     every image under DATA (well-exposed frames), captured anew under random lighting.
@@ -99,7 +104,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
 
         options = ToneOptions(steps=steps, pairs=batch_size, lr=lr or ToneOptions.lr,
                               noise_weight=noise_weight,
-                              noise_margin=noise_margin / 255, seed=seed)
+                              noise_margin=noise_margin / 255,
+                              feature_noise_weight=feature_noise_weight, seed=seed)
         weights = train_tone(data, out, options, init=init, resume=resume, overwrite=overwrite)
         click.echo(f"tone-net: {weights} ({steps} steps)")
         return

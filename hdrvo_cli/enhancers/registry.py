@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import HdrvoError
+from ..modelfiles import VARIANTS
 
 
 class Enhancer:
@@ -40,6 +41,7 @@ _FACTORIES: dict[str, str] = {
     "ft-cnn": "nets.enhancer:network_enhancer",
     "ft-lstm": "nets.enhancer:network_enhancer",
     "tone-net": "tone.enhancer:tone_enhancer",
+    **{name: "tone.enhancer:tone_enhancer" for name in VARIANTS},  # tone-net at a profile
 }
 # factory for a path to a weights file
 _PATH_FACTORY = "nets.enhancer:network_enhancer"
@@ -73,7 +75,7 @@ def create_enhancer(model: str, **options) -> Enhancer:
     """
     if model in _FACTORIES:
         factory = _resolve(_FACTORIES[model])
-        if _FACTORIES[model] in (_PATH_FACTORY, _NPZ_FACTORY):
+        if _FACTORIES[model] in (_PATH_FACTORY, _NPZ_FACTORY):  # named networks
             return factory(model, **options)
         return factory(**options)
     if model.endswith(_WEIGHT_SUFFIXES) or Path(model).is_file():

@@ -31,6 +31,7 @@ NOISE_SCALE = float(np.sqrt(np.pi / 2) / 6)
 GAMMA_MIN, GAMMA_MAX = 0.3, 3.0
 EPS_MIN, EPS_MAX = 0.005, 0.25  # range of the shadow offset eps
 COEFFICIENTS = 3  # beta, gamma, eps
+VIEW_CHANNELS = 3  # frame, its log, log noise (a fourth, the noise tolerance, with profiles)
 LAYERS = ("conv1", "conv2", "conv3", "conv4", "conv5", "head")  # 3x3 convs, then 1x1 head
 STRIDES = {"conv2": 2, "conv3": 2}
 

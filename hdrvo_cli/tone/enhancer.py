@@ -10,12 +10,15 @@ import numpy as np
 
 from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
-from ..modelfiles import models_dir, shipped_weights
-from .curve import apply_curve, coefficients, low_view
+from ..modelfiles import VARIANTS, models_dir, shipped_weights
+from .curve import VIEW_CHANNELS, apply_curve, coefficients, low_view
 from .weights import load_weights
 
 NAME = "tone-net"
 SMOOTHING = 0.5  # share of a new frame's coefficients in the running grid
+# a network trained with profiles takes a noise tolerance: what the VO downstream wants
+PROFILES = {"direct": 0.0, "balanced": 0.5, "feature": 1.0}
+DEFAULT_PROFILE = "balanced"
 
 
 class ToneEnhancer(Enhancer):
@@ -25,24 +28,49 @@ class ToneEnhancer(Enhancer):
     frame's prediction (``smoothing`` = weight of the new one; 1 = no memory). It is a
     convex combination of fresh predictions, so it cannot drift away from them; it restarts
     on :meth:`reset` (the caller resets on a resolution change and ``--reset-every``).
+
+    ``profile`` (a :data:`PROFILES` key; default ``balanced``) applies to networks trained
+    with profiles: ``direct`` passes on the least noise (DSO), ``feature`` the most local
+    contrast (ORB-SLAM). A network without profiles accepts only the default.
     """
 
     name = NAME
     recurrent = True
 
     def __init__(self, params: dict[str, np.ndarray], card: dict | None = None,
-                 smoothing: float = SMOOTHING) -> None:
+                 smoothing: float = SMOOTHING, profile: str | None = None) -> None:
         if not 0.0 < smoothing <= 1.0:
             raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {smoothing}")
+        if profile is not None and profile not in PROFILES:
+            raise HdrvoError(f"unknown tone-net profile '{profile}'; choose one of "
+                             f"{', '.join(PROFILES)}")
+        channels = params["conv1.weight"].shape[1]
+        if channels not in (VIEW_CHANNELS, VIEW_CHANNELS + 1):
+            raise HdrvoError(f"tone-net weights take {channels} view channels, not "
+                             f"{VIEW_CHANNELS} or {VIEW_CHANNELS + 1}")
+        self.has_profiles = channels == VIEW_CHANNELS + 1
+        if not self.has_profiles and profile not in (None, DEFAULT_PROFILE):
+            raise HdrvoError(f"these tone-net weights have no profiles (trained without "
+                             f"--feature-noise-weight); profile '{profile}' needs them")
+        self.profile = profile or DEFAULT_PROFILE
         self.params, self.card, self.smoothing = params, card or {}, smoothing
         self._grid: np.ndarray | None = None
+
+    def view(self, image: np.ndarray) -> np.ndarray:
+        """The network's input for ``image``: :func:`low_view` plus, with profiles, the
+        profile's tolerance as a constant channel."""
+        view = low_view(image)
+        if not self.has_profiles:
+            return view
+        tolerance = np.full((1, *view.shape[1:]), PROFILES[self.profile], np.float32)
+        return np.concatenate([view, tolerance])
 
     def reset(self) -> None:
         self._grid = None
 
     def grid(self, image: np.ndarray) -> np.ndarray:
         """Advance the state with ``image`` and return the grid applied to it."""
-        fresh = coefficients(self.params, low_view(image))
+        fresh = coefficients(self.params, self.view(image))
         if self._grid is None:
             self._grid = fresh
         else:
@@ -55,14 +83,18 @@ class ToneEnhancer(Enhancer):
         return apply_curve(image, self.grid(image))
 
 
-def tone_enhancer(model: str | Path = NAME, threads: int | None = None, **_) -> ToneEnhancer:
-    """Registry factory: the shipped ``tone-net`` or a ``.npz`` weights path. ``threads``
-    sets OpenCV's threads for the whole process (1 is best beside a VO on 2 cores); the
-    torch networks' device and precision options do not apply and are ignored."""
+def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
+                  profile: str | None = None, **_) -> ToneEnhancer:
+    """Registry factory: the shipped ``tone-net`` (``tone-net-<profile>``: at that profile)
+    or a ``.npz`` weights path. ``threads`` sets OpenCV's threads for the whole process (1 is
+    best beside a VO on 2 cores); the torch networks' device and precision options do not
+    apply and are ignored."""
     if threads is not None:
         if threads < 1:
             raise HdrvoError(f"threads must be >= 1, got {threads}")
         cv2.setNumThreads(threads)
+    if str(model) in VARIANTS:
+        model, profile = VARIANTS[str(model)]
     if str(model) == NAME:
         path = shipped_weights(NAME)
         if path is None:
@@ -71,4 +103,4 @@ def tone_enhancer(model: str | Path = NAME, threads: int | None = None, **_) -> 
     else:
         path = Path(model)
     params, card = load_weights(path)
-    return ToneEnhancer(params, card)
+    return ToneEnhancer(params, card, profile=profile)

@@ -21,6 +21,7 @@ from .curve import (
     NOISE_KERNEL,
     NOISE_SCALE,
     STRIDES,
+    VIEW_CHANNELS,
     VIEW_EPS,
 )
 
@@ -28,20 +29,22 @@ ARCHITECTURE = "tone-net"
 
 
 class ToneNet(nn.Module):
-    """``forward(x)``: ``(B, 1, H, W)`` float32 [0, 1] -> ``(y, grid)`` with ``y``
+    """``forward(x, tolerance)``: ``(B, 1, H, W)`` float32 [0, 1] -> ``(y, grid)`` with ``y``
     ``(B, 1, H, W)`` in (0, 1) and ``grid`` ``(B, 3, LOW_H / 4, LOW_W / 4)`` (beta, gamma,
     eps).
 
     ``width``: channels of the first layer (the others use twice as many); 33,987
-    parameters at the default 16.
+    parameters at the default 16. ``profiles``: the network also sees a noise tolerance
+    ``tolerance`` ``(B,)`` in [0, 1] (0: as little noise as possible, for direct VO; 1: more
+    contrast at the price of noise, for feature VO) as a constant fourth view channel.
     """
 
-    def __init__(self, width: int = 16) -> None:
+    def __init__(self, width: int = 16, profiles: bool = False) -> None:
         super().__init__()
-        self.config = {"width": width}
+        self.config = {"width": width, "profiles": profiles}
         c, c2 = width, 2 * width
-        channels = {"conv1": (3, c), "conv2": (c, c2), "conv3": (c2, c2), "conv4": (c2, c2),
-                    "conv5": (c2, c2)}
+        channels = {"conv1": (VIEW_CHANNELS + profiles, c), "conv2": (c, c2),
+                    "conv3": (c2, c2), "conv4": (c2, c2), "conv5": (c2, c2)}
         for name, (cin, cout) in channels.items():
             setattr(self, name, nn.Conv2d(cin, cout, 3, stride=STRIDES.get(name, 1), padding=1))
         self.glob = nn.Linear(c2, c2)
@@ -50,15 +53,20 @@ class ToneNet(nn.Module):
             self.head.weight.mul_(0.1)
             self.head.bias.copy_(torch.tensor([1.2, -0.6, -2.17]))
 
-    @staticmethod
-    def view(x: torch.Tensor) -> torch.Tensor:
+    def view(self, x: torch.Tensor, tolerance: torch.Tensor | None = None) -> torch.Tensor:
         """``(B, 1, H, W)`` frames -> ``(B, 3, LOW_H, LOW_W)`` view, as :func:`curve.low_view`
-        (equal where ``H, W`` are multiples of ``LOW_H, LOW_W``)."""
+        (equal where ``H, W`` are multiples of ``LOW_H, LOW_W``), plus the ``(B,)``
+        ``tolerance`` as a constant fourth channel where the network has profiles."""
         low = F.adaptive_avg_pool2d(x, (LOW_H, LOW_W))
         kernel = torch.from_numpy(NOISE_KERNEL)[None, None].to(x.dtype)
         response = F.conv2d(F.pad(x, (1, 1, 1, 1), mode="reflect"), kernel).abs()
         noise = F.adaptive_avg_pool2d(response, (LOW_H, LOW_W)) * NOISE_SCALE
-        return torch.cat([low, torch.log(low + VIEW_EPS), torch.log(noise + NOISE_FLOOR)], 1)
+        parts = [low, torch.log(low + VIEW_EPS), torch.log(noise + NOISE_FLOOR)]
+        if self.config["profiles"]:
+            if tolerance is None:
+                raise ValueError("this tone-net has profiles: give a tolerance per frame")
+            parts.append(tolerance.to(x.dtype)[:, None, None, None].expand_as(low))
+        return torch.cat(parts, 1)
 
     def grid(self, view: torch.Tensor) -> torch.Tensor:
         """``(B, 3, LOW_H, LOW_W)`` view -> ``(B, 3, LOW_H / 4, LOW_W / 4)`` coefficients."""
@@ -72,8 +80,9 @@ class ToneNet(nn.Module):
         eps = EPS_MIN + (EPS_MAX - EPS_MIN) * torch.sigmoid(eps)
         return torch.stack([beta, gamma, eps], 1)
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        grid = self.grid(self.view(x))
+    def forward(self, x: torch.Tensor, tolerance: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        grid = self.grid(self.view(x, tolerance))
         up = F.interpolate(grid, size=x.shape[-2:], mode="bilinear", align_corners=False)
         y = torch.sigmoid(up[:, :1] + up[:, 1:2] * torch.log(x.float() + up[:, 2:]))
         return y, grid

@@ -4,7 +4,7 @@ images (:mod:`hdrvo_cli.tone.data`), Adam, bf16 autocast on CPU, resumable check
 Loss per batch, for captures ``y_a, y_b`` of the same crops and their target ``t``::
 
     L1(y, t) + grad_weight * sum_s L1(d_s(y), d_s(t)) + invariance_weight * L1(y_a, y_b)
-    + noise_weight * mean(max(|y_a - y_a'| - noise_margin, 0)) + smooth_weight * TV(grid)
+    + w_noise(t) * mean(max(|y_a - y_a'| - noise_margin, 0)) + smooth_weight * TV(grid)
 
 with ``d_s`` the horizontal and vertical differences after 1x, 2x and 4x average pooling
 (local contrast and corners as the target has them: at 1x it penalizes amplified noise, at
@@ -17,6 +17,13 @@ that amplitude costs, since VO ignores small noise — DSO's photometric residua
 beyond 9 gray levels, ORB's FAST corners need 7-20 — and is broken by large noise) and TV
 the total variation of the coefficient grid (smooth curves change slowly as the camera
 moves).
+
+``w_noise`` is ``noise_weight``, or, with ``feature_noise_weight`` set, a model with
+*profiles*: each pair draws a noise tolerance ``t`` in [0, 1], the network sees it as an
+input, and ``w_noise(t)`` goes linearly from ``noise_weight`` (``t = 0``, direct VO: DSO
+wants little noise) to ``feature_noise_weight`` (``t = 1``, feature VO: ORB-SLAM wants
+contrast and corners even where that passes on noise). One network then serves both
+families, chosen per run (:data:`hdrvo_cli.tone.enhancer.PROFILES`).
 """
 
 from __future__ import annotations
@@ -54,6 +61,7 @@ class ToneOptions:
     invariance_weight: float = 0.5
     noise_weight: float = 3.0
     noise_margin: float = 0.0  # [0, 1]: per-pixel noise differences below this are free
+    feature_noise_weight: float | None = None  # the noise weight at tolerance 1 (profiles)
     smooth_weight: float = 0.05
     seed: int = 0
     save_every: int = 500
@@ -65,32 +73,54 @@ def _diffs(y: torch.Tensor) -> torch.Tensor:
                       (y[..., 1:, :] - y[..., :-1, :]).flatten(1)], 1)
 
 
+def noise_weights(options: ToneOptions, tolerance: torch.Tensor | None) -> torch.Tensor:
+    """``w_noise(t)`` for each pair's ``(P,)`` tolerance (a scalar without profiles)."""
+    if options.feature_noise_weight is None:
+        return torch.tensor(options.noise_weight)
+    return options.noise_weight + (options.feature_noise_weight - options.noise_weight) * \
+        tolerance
+
+
 def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
-              options: ToneOptions) -> tuple[torch.Tensor, dict[str, float]]:
-    """The loss above for ``inputs`` ``(2P, 1, h, w)`` and ``targets`` ``(P, 1, h, w)``."""
-    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=options.bf16):
-        y, grid = net(inputs)
-    y = y.float()
+              options: ToneOptions, tolerance: torch.Tensor | None = None
+              ) -> tuple[torch.Tensor, dict[str, float]]:
+    """The loss above for ``inputs`` ``(2P, 1, h, w)``, ``targets`` ``(P, 1, h, w)`` and,
+    for a network with profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]."""
     pairs = targets.shape[0]
+    both_t = None if tolerance is None else torch.cat([tolerance, tolerance])
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=options.bf16):
+        y, grid = net(inputs, both_t)
+    y = y.float()
     noisy = pairs // 2  # the first pairs share their lighting (data.training_batch)
     both = torch.cat([targets, targets])
     fit = F.l1_loss(y, both)
     grad = sum(F.l1_loss(_diffs(F.avg_pool2d(y, k)), _diffs(F.avg_pool2d(both, k)))
                for k in GRAD_SCALES)
     invariance = F.l1_loss(y[noisy:pairs], y[pairs + noisy:])
-    noise = F.relu((y[:noisy] - y[pairs:pairs + noisy]).abs() - options.noise_margin).mean()
+    excess = F.relu((y[:noisy] - y[pairs:pairs + noisy]).abs() - options.noise_margin)
+    weights = noise_weights(options, None if tolerance is None else tolerance[:noisy])
+    noise = excess.mean()
+    weighted_noise = (excess.mean(dim=(1, 2, 3)) * weights).mean()
     smooth = (grid[..., 1:, :] - grid[..., :-1, :]).abs().mean() + \
         (grid[..., :, 1:] - grid[..., :, :-1]).abs().mean()
     total = fit + options.grad_weight * grad + options.invariance_weight * invariance + \
-        options.noise_weight * noise + options.smooth_weight * smooth
+        weighted_noise + options.smooth_weight * smooth
     parts = {"loss": total.item(), "fit": fit.item(), "grad": grad.item(),
              "invariance": invariance.item(), "noise": noise.item(), "smooth": smooth.item()}
     return total, parts
 
 
-def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple[torch.Tensor, ...]:
+def _tolerance(options: ToneOptions, pairs: int, gen: torch.Generator) -> torch.Tensor | None:
+    """Each pair's random noise tolerance for a model with profiles, else None."""
+    if options.feature_noise_weight is None:
+        return None
+    return torch.rand(pairs, generator=gen)
+
+
+def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple:
+    """Fixed validation batch ``(inputs, targets, tolerance)``."""
     rng, gen = np.random.default_rng((options.seed, 1)), torch.Generator().manual_seed(1)
-    return training_batch(images, 32, rng, gen)
+    return (*training_batch(images, 32, rng, gen), _tolerance(options, 32, gen))
 
 
 def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
@@ -114,9 +144,9 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     images = collect_images(data)
     val_images = images[::10]
     train_images = [im for i, im in enumerate(images) if i % 10] or images
-    val_inputs, val_targets = _validation(val_images, options)
+    validation = _validation(val_images, options)
     torch.manual_seed(options.seed)
-    net = ToneNet(options.width)
+    net = ToneNet(options.width, profiles=options.feature_noise_weight is not None)
     card: dict = {"training_data": str(data), "images": len(images),
                   "options": dataclasses.asdict(options)}
     if init is not None:
@@ -127,8 +157,9 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
             raise HdrvoError(f"--init {init}: {str(exc).splitlines()[0]}") from None
         card["init"] = {"path": str(init), "card": init_card}
     opt = torch.optim.Adam(net.parameters(), lr=options.lr)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, options.lr, total_steps=options.steps,
-                                                pct_start=0.05)
+    warmup = min(0.9, max(0.05, 2.5 / options.steps))  # 5 %; >= 2.5 steps (torch divides
+    sched = torch.optim.lr_scheduler.OneCycleLR(  # by zero on a warm-up of exactly one)
+        opt, options.lr, total_steps=options.steps, pct_start=warmup)
     step, history, seconds = 0, [], 0.0
     rng, gen = np.random.default_rng(options.seed), torch.Generator().manual_seed(options.seed)
     if resume:
@@ -162,7 +193,8 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
         while step < options.steps:
             started = time.perf_counter()
             inputs, targets = training_batch(train_images, options.pairs, rng, gen)
-            loss, parts = tone_loss(net, inputs, targets, options)
+            tolerance = _tolerance(options, options.pairs, gen)
+            loss, parts = tone_loss(net, inputs, targets, options, tolerance)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -172,7 +204,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
             bar.advance(task)
             if step % options.save_every == 0 or step == options.steps:
                 with torch.no_grad():
-                    _, val = tone_loss(net, val_inputs, val_targets, options)
+                    _, val = tone_loss(net, *validation[:2], options, validation[2])
                 history.append({"step": step, "samples_per_s": round(
                     2 * step * options.pairs / max(seconds, 1e-9), 1),
                     **{f"train_{k}": round(v, 5) for k, v in parts.items()},
