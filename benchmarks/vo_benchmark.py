@@ -162,11 +162,14 @@ def tables(results: dict, methods: list[str]) -> tuple[str, list[list]]:
     return "\n".join(lines), csv_rows
 
 
-def judge(results: dict, model: str) -> list[str]:
-    """Issue 10's goals for ``model`` against the classical methods, one line each."""
+def judge(results: dict, models: str | dict[str, str]) -> list[str]:
+    """Issue 10's goals for a method against the classical methods, one line each;
+    ``models``: one method, or the method to judge per VO system (a model's profiles:
+    ``{"dso": "tone-net-direct", "orbslam3": "tone-net-feature"}``)."""
     values = _cell_values(results)
     report, ate_wins, ate_rows = [], 0, 0
     for system, data in results.items():
+        model = models if isinstance(models, str) else models[system]
         for seq in (s["name"] for s in data["sequences"]):
             mine_ate, mine_t = values[system, seq, model]
             others = [v for (s, q, m), v in values.items() if s == system and q == seq]
@@ -192,6 +195,16 @@ def judge(results: dict, model: str) -> list[str]:
     return report
 
 
+def _judged(text: str) -> str | dict[str, str]:
+    """``--judge``: ``METHOD`` or ``VO=METHOD,...`` naming every VO system."""
+    if "=" not in text:
+        return text
+    pairs = dict(item.split("=", 1) for item in text.split(",") if item.strip())
+    if set(pairs) != set(SYSTEMS):
+        raise argparse.ArgumentTypeError(f"name a method for each of {', '.join(SYSTEMS)}")
+    return pairs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True)
@@ -207,7 +220,10 @@ def main() -> None:
     parser.add_argument("--orb-trials", type=int, default=3)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=300.0)
-    parser.add_argument("--judge", help="check this method against issue 10's goals")
+    parser.add_argument("--judge", type=_judged, metavar="METHOD|VO=METHOD,...",
+                        help="check this method (or one per VO system, e.g. "
+                             "dso=tone-net-direct,orbslam3=tone-net-feature) against issue "
+                             "10's goals")
     parser.add_argument("--resume", action="store_true",
                         help="keep row groups an earlier run finished (OUT/<vo>/group_N)")
     parser.add_argument("--update", type=lambda text: text.split(","),

@@ -47,3 +47,16 @@ def test_judge_reports_each_goal(bench):
     assert lines[0].endswith("-> ok")
     assert "tracks 60 % < 80 %" in lines[1] and "33 points below the best classical" in lines[1]
     assert lines[-1].startswith("ATE no worse than the best classical method on 1 of 2 rows")
+
+
+def test_judge_takes_a_method_per_vo_system(bench):
+    row = {"none": (4.0, 90.0), "a": (9.0, 40.0), "b": (2.0, 95.0)}
+    results = {"dso": _results({"seq": row}), "orbslam3": _results({"seq": dict(row)})}
+    lines = bench.judge(results, {"dso": "b", "orbslam3": "a"})
+    assert "b 2.00/95 -> ok" in lines[0] and "a 9.00/40" in lines[1]
+    assert "50 points below" in lines[1]
+    assert lines[-1].startswith("ATE no worse than the best classical method on 1 of 2 rows")
+    assert bench._judged("dso=b,orbslam3=a") == {"dso": "b", "orbslam3": "a"}
+    assert bench._judged("tone-net") == "tone-net"
+    with pytest.raises(Exception, match="orbslam3"):
+        bench._judged("dso=b")
