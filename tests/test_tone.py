@@ -85,6 +85,24 @@ def test_profiles_change_the_output_and_need_a_network_that_has_them():
     assert {profile for _, profile in VARIANTS.values()} <= set(PROFILES)
 
 
+def test_profile_target_goes_from_the_direct_to_the_feature_clip():
+    class Echo(torch.nn.Module):
+        def forward(self, x, tolerance=None):
+            return x, torch.zeros(x.shape[0], 3, 2, 2)
+
+    images = [np.random.default_rng(5).random((240, 320)).astype(np.float32)]
+    inputs, targets = training_batch(images, 4, np.random.default_rng(0),
+                                     torch.Generator().manual_seed(0), clips=(2.0, 4.0))
+    assert targets.shape == (4, 2, *CROP)
+    spread = targets.std(dim=(2, 3)).mean(0)
+    assert spread[1] > spread[0]  # the feature end's target has more local contrast
+    options = ToneOptions(feature_noise_weight=0.5, feature_clip=4.0)
+    for t, channel in ((0.0, 0), (1.0, 1)):
+        _, parts = tone_train.tone_loss(Echo(), inputs, targets, options, torch.full((4,), t))
+        fit = float((inputs - torch.cat([targets[:, channel:channel + 1]] * 2)).abs().mean())
+        assert parts["fit"] == pytest.approx(fit, rel=1e-5)
+
+
 def test_profile_noise_weight_goes_from_direct_to_feature():
     options = ToneOptions(noise_weight=3.0, feature_noise_weight=0.5)
     weights = tone_train.noise_weights(options, torch.tensor([0.0, 0.5, 1.0]))
@@ -263,13 +281,19 @@ def test_train_command_trains_profiles(tmp_path, clean_images):
     out = tmp_path / "profiles"  # 20 steps: a warm-up of exactly one step divided by zero
     result = CliRunner().invoke(main, ["train", str(clean_images), "-m", "tone-net", "-o",
                                        str(out), "--steps", "20", "--batch-size", "2",
-                                       "--feature-noise-weight", "0.5"])
+                                       "--feature-noise-weight", "0.5", "--feature-clip",
+                                       "3"])
     assert result.exit_code == 0, result.output
     params, card = load_weights(out / "tone-net.npz")
     assert card["config"]["profiles"] and card["options"]["feature_noise_weight"] == 0.5
+    assert card["options"]["feature_clip"] == 3.0
     assert params["conv1.weight"].shape[1] == 4
     image = np.full((60, 80), 0.1, np.float32)
     assert tone_enhancer(str(out / "tone-net.npz"), profile="direct")(image).shape == (60, 80)
+    result = CliRunner().invoke(main, ["train", str(clean_images), "-m", "tone-net", "-o",
+                                       str(tmp_path / "clip"), "--feature-clip", "3"])
+    assert result.exit_code == 2 and "needs --feature-noise-weight" in result.output
+    assert not (tmp_path / "clip").exists()
 
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")

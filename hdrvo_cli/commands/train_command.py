@@ -78,6 +78,9 @@ def _crop(text: str | None) -> tuple[int, int] | None:
                    "sample draws a noise tolerance the network sees, weighting noise from "
                    "--noise-weight (direct) to W (feature); pick one at run time with "
                    "`hdrvo enhance --profile`.")
+@click.option("--feature-clip", type=click.FloatRange(0, min_open=True), metavar="C",
+              help="tone-net with --feature-noise-weight: the target's CLAHE clip limit at "
+                   "the feature end (default: the direct end's 2, i.e. the same target).")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option("--threads", type=click.IntRange(1), help="torch CPU threads (default: torch's).")
@@ -88,7 +91,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             lr: float | None, steps: int, steps_per_epoch: int | None, val_fraction: float,
             val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
-            noise_margin: float, feature_noise_weight: float | None, seed: int,
+            noise_margin: float, feature_noise_weight: float | None,
+            feature_clip: float | None, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
     every image under DATA (well-exposed frames), captured anew under random lighting.
@@ -105,7 +109,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
         options = ToneOptions(steps=steps, pairs=batch_size, lr=lr or ToneOptions.lr,
                               noise_weight=noise_weight,
                               noise_margin=noise_margin / 255,
-                              feature_noise_weight=feature_noise_weight, seed=seed)
+                              feature_noise_weight=feature_noise_weight,
+                              feature_clip=feature_clip, seed=seed)
         weights = train_tone(data, out, options, init=init, resume=resume, overwrite=overwrite)
         click.echo(f"tone-net: {weights} ({steps} steps)")
         return

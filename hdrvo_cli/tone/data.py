@@ -31,7 +31,6 @@ from ..imageconv import to_float, to_gray
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".pgm", ".ppm", ".bmp")
 CROP = (192, 256)  # (h, w): 4x the network's view, so training sees it exactly
 TARGET_CLIP, TARGET_TILES = 2.0, (4, 3)
-_TARGET_CLAHE = cv2.createCLAHE(TARGET_CLIP, TARGET_TILES)
 
 
 def collect_images(root: Path, min_side: int = 120) -> list[np.ndarray]:
@@ -53,9 +52,11 @@ def collect_images(root: Path, min_side: int = 120) -> list[np.ndarray]:
     return images
 
 
-def target(crop: np.ndarray) -> np.ndarray:
-    """The training target for a clean ``(h, w)`` float32 [0, 1] crop (see module doc)."""
-    return _TARGET_CLAHE.apply(np.rint(crop * 255).astype(np.uint8)).astype(np.float32) / 255.0
+def target(crop: np.ndarray, clip: float = TARGET_CLIP) -> np.ndarray:
+    """The training target for a clean ``(h, w)`` float32 [0, 1] crop (see module doc):
+    CLAHE at clip limit ``clip`` on :data:`TARGET_TILES`."""
+    clahe = cv2.createCLAHE(clip, TARGET_TILES)
+    return clahe.apply(np.rint(crop * 255).astype(np.uint8)).astype(np.float32) / 255.0
 
 
 def random_crops(images: list[np.ndarray], count: int, rng: np.random.Generator) -> np.ndarray:
@@ -161,14 +162,16 @@ def capture(clean: torch.Tensor, lighting: Lighting, gen: torch.Generator) -> to
 
 
 def training_batch(
-    images: list[np.ndarray], pairs: int, rng: np.random.Generator, gen: torch.Generator
+    images: list[np.ndarray], pairs: int, rng: np.random.Generator, gen: torch.Generator,
+    clips: tuple[float, ...] = (TARGET_CLIP,),
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """``(inputs, targets)``: ``(2 * pairs, 1, h, w)`` captures (two per crop, the second half
-    pairing with the first) and ``(pairs, 1, h, w)`` targets, float32 [0, 1]. The first
-    ``pairs // 2`` pairs are *noise pairs* (the same lighting, fresh noise: their difference
-    is the noise the output carries), the others *lighting pairs* (independent lighting)."""
+    pairing with the first) and ``(pairs, len(clips), h, w)`` targets (one per CLAHE clip
+    limit), float32 [0, 1]. The first ``pairs // 2`` pairs are *noise pairs* (the same
+    lighting, fresh noise: their difference is the noise the output carries), the others
+    *lighting pairs* (independent lighting)."""
     crops = random_crops(images, pairs, rng)
-    targets = torch.from_numpy(np.stack([target(c) for c in crops]))[:, None]
+    targets = torch.from_numpy(np.stack([[target(c, clip) for clip in clips] for c in crops]))
     clean = torch.from_numpy(crops)[:, None]
     h, w = CROP
     first, second = random_lighting(pairs, h, w, gen), random_lighting(pairs, h, w, gen)

@@ -22,7 +22,9 @@ moves).
 *profiles*: each pair draws a noise tolerance ``t`` in [0, 1], the network sees it as an
 input, and ``w_noise(t)`` goes linearly from ``noise_weight`` (``t = 0``, direct VO: DSO
 wants little noise) to ``feature_noise_weight`` (``t = 1``, feature VO: ORB-SLAM wants
-contrast and corners even where that passes on noise). One network then serves both
+contrast and corners even where that passes on noise); with ``feature_clip`` the target's
+CLAHE clip limit goes along, from :data:`~hdrvo_cli.tone.data.TARGET_CLIP` to
+``feature_clip`` (the target image is the blend of the two). One network then serves both
 families, chosen per run (:data:`hdrvo_cli.tone.enhancer.PROFILES`).
 """
 
@@ -41,7 +43,7 @@ import torch.nn.functional as F
 from ..errors import HdrvoError
 from ..frames.atomic import atomic_path, atomic_write_csv
 from ..progress import progress_bar
-from .data import collect_images, training_batch
+from .data import TARGET_CLIP, collect_images, training_batch
 from .model import ToneNet
 from .weights import load_weights, save_weights
 
@@ -62,6 +64,7 @@ class ToneOptions:
     noise_weight: float = 3.0
     noise_margin: float = 0.0  # [0, 1]: per-pixel noise differences below this are free
     feature_noise_weight: float | None = None  # the noise weight at tolerance 1 (profiles)
+    feature_clip: float | None = None  # the target's CLAHE clip limit at tolerance 1
     smooth_weight: float = 0.05
     seed: int = 0
     save_every: int = 500
@@ -84,9 +87,12 @@ def noise_weights(options: ToneOptions, tolerance: torch.Tensor | None) -> torch
 def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
               options: ToneOptions, tolerance: torch.Tensor | None = None
               ) -> tuple[torch.Tensor, dict[str, float]]:
-    """The loss above for ``inputs`` ``(2P, 1, h, w)``, ``targets`` ``(P, 1, h, w)`` and,
-    for a network with profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]."""
+    """The loss above for ``inputs`` ``(2P, 1, h, w)``, ``targets`` ``(P, 1, h, w)`` (or
+``(P, 2, h, w)``: the targets at tolerance 0 and 1, blended by ``tolerance``) and, for a
+network with profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]."""
     pairs = targets.shape[0]
+    if targets.shape[1] == 2:
+        targets = torch.lerp(targets[:, :1], targets[:, 1:], tolerance[:, None, None, None])
     both_t = None if tolerance is None else torch.cat([tolerance, tolerance])
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=options.bf16):
         y, grid = net(inputs, both_t)
@@ -110,6 +116,11 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
     return total, parts
 
 
+def _clips(options: ToneOptions) -> tuple[float, ...]:
+    """The target's CLAHE clip limits: at tolerance 0, and at 1 where they differ."""
+    return (TARGET_CLIP,) if options.feature_clip is None else (TARGET_CLIP, options.feature_clip)
+
+
 def _tolerance(options: ToneOptions, pairs: int, gen: torch.Generator) -> torch.Tensor | None:
     """Each pair's random noise tolerance for a model with profiles, else None."""
     if options.feature_noise_weight is None:
@@ -120,7 +131,8 @@ def _tolerance(options: ToneOptions, pairs: int, gen: torch.Generator) -> torch.
 def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple:
     """Fixed validation batch ``(inputs, targets, tolerance)``."""
     rng, gen = np.random.default_rng((options.seed, 1)), torch.Generator().manual_seed(1)
-    return (*training_batch(images, 32, rng, gen), _tolerance(options, 32, gen))
+    return (*training_batch(images, 32, rng, gen, _clips(options)),
+            _tolerance(options, 32, gen))
 
 
 def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
@@ -135,6 +147,8 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     if options.pairs < 2:
         raise HdrvoError("tone-net needs --batch-size >= 2: each batch holds noise pairs and "
                          "lighting pairs")
+    if options.feature_clip is not None and options.feature_noise_weight is None:
+        raise HdrvoError("--feature-clip needs --feature-noise-weight (a model with profiles)")
     checkpoint = out / "checkpoint.pt"
     if out.exists() and any(out.iterdir()) and not (resume or overwrite):
         raise HdrvoError(f"{out} is not empty; pass --resume to continue or --overwrite")
@@ -144,7 +158,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     images = collect_images(data)
     val_images = images[::10]
     train_images = [im for i, im in enumerate(images) if i % 10] or images
-    validation = _validation(val_images, options)
+    validation, clips = _validation(val_images, options), _clips(options)
     torch.manual_seed(options.seed)
     net = ToneNet(options.width, profiles=options.feature_noise_weight is not None)
     card: dict = {"training_data": str(data), "images": len(images),
@@ -192,7 +206,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
         task = bar.add_task("tone-net", total=options.steps, completed=step)
         while step < options.steps:
             started = time.perf_counter()
-            inputs, targets = training_batch(train_images, options.pairs, rng, gen)
+            inputs, targets = training_batch(train_images, options.pairs, rng, gen, clips)
             tolerance = _tolerance(options, options.pairs, gen)
             loss, parts = tone_loss(net, inputs, targets, options, tolerance)
             opt.zero_grad(set_to_none=True)
