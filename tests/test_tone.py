@@ -37,6 +37,13 @@ def _random_net(seed: int = 0, profiles: bool = False) -> ToneNet:
     return net
 
 
+class _Echo(torch.nn.Module):
+    """Outputs its input as tone-net would its output: the loss terms see the captures."""
+
+    def forward(self, x, tolerance=None):
+        return x, torch.zeros(x.shape[0], 3, 2, 2)
+
+
 @pytest.mark.parametrize("shape", [(192, 256), (480, 752), (180, 240)])
 def test_numpy_inference_matches_the_torch_model(shape):
     net = _random_net()
@@ -86,10 +93,6 @@ def test_profiles_change_the_output_and_need_a_network_that_has_them():
 
 
 def test_profile_target_goes_from_the_direct_to_the_feature_clip():
-    class Echo(torch.nn.Module):
-        def forward(self, x, tolerance=None):
-            return x, torch.zeros(x.shape[0], 3, 2, 2)
-
     images = [np.random.default_rng(5).random((240, 320)).astype(np.float32)]
     inputs, targets = training_batch(images, 4, np.random.default_rng(0),
                                      torch.Generator().manual_seed(0), clips=(2.0, 4.0))
@@ -98,7 +101,7 @@ def test_profile_target_goes_from_the_direct_to_the_feature_clip():
     assert spread[1] > spread[0]  # the feature end's target has more local contrast
     options = ToneOptions(feature_noise_weight=0.5, feature_clip=4.0)
     for t, channel in ((0.0, 0), (1.0, 1)):
-        _, parts = tone_train.tone_loss(Echo(), inputs, targets, options, torch.full((4,), t))
+        _, parts = tone_train.tone_loss(_Echo(), inputs, targets, options, torch.full((4,), t))
         fit = float((inputs - torch.cat([targets[:, channel:channel + 1]] * 2)).abs().mean())
         assert parts["fit"] == pytest.approx(fit, rel=1e-5)
 
@@ -144,16 +147,12 @@ def test_noise_pairs_share_lighting_and_lighting_pairs_do_not():
 
 
 def test_noise_margin_makes_small_noise_free_and_keeps_the_excess():
-    class Echo(torch.nn.Module):  # outputs its input: the noise term sees the capture noise
-        def forward(self, x, tolerance=None):
-            return x, torch.zeros(x.shape[0], 3, 2, 2)
-
     base = torch.rand(4, 1, 16, 16)
     noise = torch.full_like(base, 0.01)
     noise[0, 0, 0, 0] = 0.1  # one large noise difference
     inputs = torch.cat([base, base + noise])
     targets = base
-    parts = {m: tone_train.tone_loss(Echo(), inputs, targets, ToneOptions(noise_margin=m))[1]
+    parts = {m: tone_train.tone_loss(_Echo(), inputs, targets, ToneOptions(noise_margin=m))[1]
              for m in (0.0, 0.02)}
     n = base[:2].numel()  # the noise pairs are the first half of the pairs
     assert parts[0.0]["noise"] == pytest.approx((0.01 * (n - 1) + 0.1) / n, rel=1e-4)

@@ -34,9 +34,10 @@ class ToneNet(nn.Module):
     eps).
 
     ``width``: channels of the first layer (the others use twice as many); 33,987
-    parameters at the default 16. ``profiles``: the network also sees a noise tolerance
-    ``tolerance`` ``(B,)`` in [0, 1] (0: as little noise as possible, for direct VO; 1: more
-    contrast at the price of noise, for feature VO) as a constant fourth view channel.
+    parameters at the default 16 (34,131 with profiles). ``profiles``: the network also sees
+    a noise tolerance ``tolerance`` ``(B,)`` in [0, 1] (0: as little noise as possible, for
+    direct VO; 1: more contrast at the price of noise, for feature VO) as a constant fourth
+    view channel.
     """
 
     def __init__(self, width: int = 16, profiles: bool = False) -> None:
