@@ -206,13 +206,15 @@ def stage_loss(net: nn.Module, batch: dict[str, torch.Tensor], stage: str,
     return recurrent_loss(y0, y1, batch["reference0"], batch["reference1"], ssim_weight)
 
 
-def _distributed(device: torch.device) -> tuple[int, int]:
+def _distributed(device: torch.device) -> tuple[int, int, bool]:
+    """``(rank, world size, whether this call started the process group)``."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
-        return 0, 1
-    if not dist.is_initialized():
+        return 0, 1, False
+    started = not dist.is_initialized()
+    if started:
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    return dist.get_rank(), dist.get_world_size()
+    return dist.get_rank(), dist.get_world_size(), started
 
 
 class _Stage:
@@ -418,7 +420,7 @@ def train(data: Path, out: Path, model: str, stages: Sequence[str], *,
     if model not in MODEL_SET:
         raise HdrvoError(f"unknown network '{model}'; choose one of {', '.join(MODEL_SET)}")
     torch_device = resolve_device(device)
-    rank, world = _distributed(torch_device)
+    rank, world, owns_group = _distributed(torch_device)
     out = Path(out)
     results: list[StageResult] = []
     start = _load_init(init)
@@ -460,6 +462,8 @@ def train(data: Path, out: Path, model: str, stages: Sequence[str], *,
                  "source": f"{stage_name} stage ({weights.name})", "stages": []}
     if world > 1:
         dist.barrier()
+    if owns_group:  # left to interpreter exit, gloo's threads can abort a rank (SIGABRT)
+        dist.destroy_process_group()
     return results
 
 
