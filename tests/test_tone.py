@@ -81,6 +81,8 @@ def test_profiles_change_the_output_and_need_a_network_that_has_them():
         net.conv1.weight[:, 3].normal_(0, 1.0)
     outputs = {p: ToneEnhancer(net.arrays(), profile=p)(image) for p in PROFILES}
     assert np.abs(outputs["direct"] - outputs["feature"]).mean() > 1e-3
+    assert ToneEnhancer(net.arrays(), profile="feature").name == "tone-net-feature"
+    assert ToneEnhancer(net.arrays()).name == "tone-net"
     np.testing.assert_array_equal(ToneEnhancer(net.arrays())(image), outputs[DEFAULT_PROFILE])
     plain = _random_net(4).arrays()
     with pytest.raises(HdrvoError, match="no profiles"):

@@ -53,6 +53,8 @@ class ToneEnhancer(Enhancer):
             raise HdrvoError(f"these tone-net weights have no profiles (trained without "
                              f"--feature-noise-weight); profile '{profile}' needs them")
         self.profile = profile or DEFAULT_PROFILE
+        if self.profile != DEFAULT_PROFILE:  # as the registry names it, for reports and logs
+            self.name = f"{NAME}-{self.profile}"
         self.params, self.card, self.smoothing = params, card or {}, smoothing
         self._grid: np.ndarray | None = None
 
