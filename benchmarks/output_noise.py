@@ -57,15 +57,15 @@ def stats(model: str, images: list[np.ndarray], every: int) -> np.ndarray:
     """Mean over sampled frames of (mean, noise, FAST-20 corners, FAST-7 corners)."""
     enhancer = create_enhancer(model, **enhancer_options(model, device="cpu"))
     strict, loose = cv2.FastFeatureDetector_create(20), cv2.FastFeatureDetector_create(7)
-    rows = []
+    samples = []
     for i, image in enumerate(images):
         out = enhancer(image)
         if i % every:
             continue
         out8 = (np.clip(out, 0, 1) * 255 + 0.5).astype(np.uint8)
-        rows.append((255 * float(out.mean()), 255 * float(np.median(noise_map(out))),
+        samples.append((255 * float(out.mean()), 255 * float(np.median(noise_map(out))),
                      len(strict.detect(out8)), len(loose.detect(out8))))
-    return np.mean(rows, axis=0)
+    return np.mean(samples, axis=0)
 
 
 def main() -> None:
@@ -86,6 +86,7 @@ def main() -> None:
             mean, noise, strict, loose = stats(model, images, args.every)
             label = Path(model).parent.name if model.endswith(".npz") else model
             print(f"{row:<32}{label:<14}{mean:>7.1f}{noise:>7.2f}{strict:>8.0f}{loose:>8.0f}")
+
 
 if __name__ == "__main__":
     main()

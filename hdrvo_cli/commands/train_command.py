@@ -77,7 +77,7 @@ def _crop(text: str | None) -> tuple[int, int] | None:
               help="tone-net: train profiles, one network for direct and feature VO: each "
                    "sample draws a noise tolerance the network sees, weighting noise from "
                    "--noise-weight (direct) to W (feature); pick one at run time with "
-                   "`hdrvo enhance --profile`.")
+                   "`hdrvo enhance -m tone-net-direct` / `-m tone-net-feature`.")
 @click.option("--feature-clip", type=click.FloatRange(0, min_open=True), metavar="C",
               help="tone-net with --feature-noise-weight: the target's CLAHE clip limit at "
                    "the feature end (default: the direct end's 2, i.e. the same target).")

@@ -16,6 +16,7 @@ never part of it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from pathlib import Path
 
@@ -52,11 +53,16 @@ def collect_images(root: Path, min_side: int = 120) -> list[np.ndarray]:
     return images
 
 
+@functools.cache
+def _target_clahe(clip: float) -> cv2.CLAHE:
+    return cv2.createCLAHE(clip, TARGET_TILES)
+
+
 def target(crop: np.ndarray, clip: float = TARGET_CLIP) -> np.ndarray:
     """The training target for a clean ``(h, w)`` float32 [0, 1] crop (see module doc):
     CLAHE at clip limit ``clip`` on :data:`TARGET_TILES`."""
-    clahe = cv2.createCLAHE(clip, TARGET_TILES)
-    return clahe.apply(np.rint(crop * 255).astype(np.uint8)).astype(np.float32) / 255.0
+    levels = np.rint(crop * 255).astype(np.uint8)
+    return _target_clahe(clip).apply(levels).astype(np.float32) / 255.0
 
 
 def random_crops(images: list[np.ndarray], count: int, rng: np.random.Generator) -> np.ndarray:

@@ -11,7 +11,7 @@ import numpy as np
 from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
 from ..modelfiles import VARIANTS, models_dir, shipped_weights
-from .curve import VIEW_CHANNELS, apply_curve, coefficients, low_view
+from .curve import LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, coefficients, low_view
 from .weights import load_weights
 
 NAME = "tone-net"
@@ -56,16 +56,15 @@ class ToneEnhancer(Enhancer):
         if self.profile != DEFAULT_PROFILE:  # as the registry names it, for reports and logs
             self.name = f"{NAME}-{self.profile}"
         self.params, self.card, self.smoothing = params, card or {}, smoothing
+        self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
+                           if self.has_profiles else None)
         self._grid: np.ndarray | None = None
 
     def view(self, image: np.ndarray) -> np.ndarray:
         """The network's input for ``image``: :func:`low_view` plus, with profiles, the
         profile's tolerance as a constant channel."""
         view = low_view(image)
-        if not self.has_profiles:
-            return view
-        tolerance = np.full((1, *view.shape[1:]), PROFILES[self.profile], np.float32)
-        return np.concatenate([view, tolerance])
+        return view if self._tolerance is None else np.concatenate([view, self._tolerance])
 
     def reset(self) -> None:
         self._grid = None

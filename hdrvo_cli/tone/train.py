@@ -88,8 +88,8 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
               options: ToneOptions, tolerance: torch.Tensor | None = None
               ) -> tuple[torch.Tensor, dict[str, float]]:
     """The loss above for ``inputs`` ``(2P, 1, h, w)``, ``targets`` ``(P, 1, h, w)`` (or
-``(P, 2, h, w)``: the targets at tolerance 0 and 1, blended by ``tolerance``) and, for a
-network with profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]."""
+    ``(P, 2, h, w)``: the targets at tolerance 0 and 1, blended by ``tolerance``) and, for a
+    network with profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]."""
     pairs = targets.shape[0]
     if targets.shape[1] == 2:
         targets = torch.lerp(targets[:, :1], targets[:, 1:], tolerance[:, None, None, None])
@@ -158,7 +158,8 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     images = collect_images(data)
     val_images = images[::10]
     train_images = [im for i, im in enumerate(images) if i % 10] or images
-    validation, clips = _validation(val_images, options), _clips(options)
+    val_inputs, val_targets, val_tolerance = _validation(val_images, options)
+    clips = _clips(options)
     torch.manual_seed(options.seed)
     net = ToneNet(options.width, profiles=options.feature_noise_weight is not None)
     card: dict = {"training_data": str(data), "images": len(images),
@@ -171,9 +172,10 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
             raise HdrvoError(f"--init {init}: {str(exc).splitlines()[0]}") from None
         card["init"] = {"path": str(init), "card": init_card}
     opt = torch.optim.Adam(net.parameters(), lr=options.lr)
-    warmup = min(0.9, max(0.05, 2.5 / options.steps))  # 5 %; >= 2.5 steps (torch divides
-    sched = torch.optim.lr_scheduler.OneCycleLR(  # by zero on a warm-up of exactly one)
-        opt, options.lr, total_steps=options.steps, pct_start=warmup)
+    # warm-up: 5 % of the steps, at least 2.5 (torch divides by zero on exactly one)
+    warmup = min(0.9, max(0.05, 2.5 / options.steps))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, options.lr, total_steps=options.steps,
+                                                pct_start=warmup)
     step, history, seconds = 0, [], 0.0
     rng, gen = np.random.default_rng(options.seed), torch.Generator().manual_seed(options.seed)
     if resume:
@@ -218,7 +220,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
             bar.advance(task)
             if step % options.save_every == 0 or step == options.steps:
                 with torch.no_grad():
-                    _, val = tone_loss(net, *validation[:2], options, validation[2])
+                    _, val = tone_loss(net, val_inputs, val_targets, options, val_tolerance)
                 history.append({"step": step, "samples_per_s": round(
                     2 * step * options.pairs / max(seconds, 1e-9), 1),
                     **{f"train_{k}": round(v, 5) for k, v in parts.items()},
