@@ -24,7 +24,7 @@ from hdrvo_cli.tone.data import CROP, training_batch
 from hdrvo_cli.tone.enhancer import DEFAULT_PROFILE, PROFILES, ToneEnhancer, tone_enhancer
 from hdrvo_cli.tone.model import ToneNet
 from hdrvo_cli.tone.train import ToneOptions, train_tone
-from hdrvo_cli.tone.weights import FORMAT, load_weights, save_weights
+from hdrvo_cli.tone.weights import FORMAT, load_members, load_weights, save_ensemble, save_weights
 
 SHIPPED = models_dir() / "tone-net.npz"
 
@@ -183,6 +183,35 @@ def test_weights_round_trip_and_bad_files(tmp_path):
         load_weights(tmp_path / "old.npz")
 
 
+def test_ensemble_averages_its_members_grids(tmp_path):
+    nets = [_random_net(seed, profiles=True) for seed in (1, 2, 3)]
+    paths = [save_weights(tmp_path / f"m{i}.npz", net, {"seed": i}) for i, net in enumerate(nets)]
+    path = save_ensemble(tmp_path / "ens.npz", paths)
+    members, card = load_members(path)
+    assert [m["seed"] for m in card["members"]] == [0, 1, 2]
+    for params, net in zip(members, nets, strict=True):
+        for key, value in net.arrays().items():
+            np.testing.assert_array_equal(params[key], value)
+    image = cv2.GaussianBlur(np.random.default_rng(0).random((96, 128), np.float32), (0, 0), 3)
+    ensemble = tone_enhancer(str(path), profile="feature")
+    singles = [ToneEnhancer(net.arrays(), profile="feature") for net in nets]
+    expected = np.mean([single.grid(image) for single in singles], axis=0)
+    np.testing.assert_allclose(ensemble.grid(image), expected, atol=1e-6)
+    assert not np.allclose(expected, singles[0].grid(image), atol=1e-3)
+    with pytest.raises(HdrvoError, match="ensemble of 3"):  # fine-tuning needs one network
+        load_weights(path)
+    plain = save_weights(tmp_path / "plain.npz", _random_net())
+    with pytest.raises(HdrvoError, match="same inputs"):
+        save_ensemble(tmp_path / "mixed.npz", [paths[0], plain])
+    with pytest.raises(HdrvoError, match="two members"):
+        save_ensemble(tmp_path / "one.npz", paths[:1])
+    arrays = dict(np.load(path))
+    arrays.pop("m2.head.bias")
+    np.savez(tmp_path / "short.npz", **arrays)
+    with pytest.raises(HdrvoError, match="do not fit"):
+        load_members(tmp_path / "short.npz")
+
+
 def test_enhance_with_a_bad_npz_is_one_line(tmp_path, euroc_dir):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"PK\x03\x04 broken")
@@ -195,8 +224,8 @@ def test_streaming_state_is_a_moving_average_that_resets():
     enhancer = ToneEnhancer(_random_net().arrays(), smoothing=0.5)
     dark = np.full((96, 128), 0.05, np.float32)
     bright = np.full((96, 128), 0.6, np.float32)
-    fresh_dark = coefficients(enhancer.params, low_view(dark))
-    fresh_bright = coefficients(enhancer.params, low_view(bright))
+    fresh_dark = coefficients(enhancer.members[0], low_view(dark))
+    fresh_bright = coefficients(enhancer.members[0], low_view(bright))
     np.testing.assert_allclose(enhancer.grid(dark), fresh_dark)
     np.testing.assert_allclose(enhancer.grid(bright), (fresh_dark + fresh_bright) / 2, atol=1e-6)
     for _ in range(30):
@@ -205,7 +234,7 @@ def test_streaming_state_is_a_moving_average_that_resets():
     enhancer.reset()
     np.testing.assert_allclose(enhancer.grid(dark), fresh_dark)
     with pytest.raises(HdrvoError):
-        ToneEnhancer(enhancer.params, smoothing=0.0)
+        ToneEnhancer(enhancer.members, smoothing=0.0)
 
 
 def test_inference_does_not_import_torch():
@@ -295,6 +324,27 @@ def test_train_command_trains_profiles(tmp_path, clean_images):
                                        str(tmp_path / "clip"), "--feature-clip", "3"])
     assert result.exit_code == 2 and "needs --feature-noise-weight" in result.output
     assert not (tmp_path / "clip").exists()
+
+
+def test_train_command_trains_an_ensemble_of_seeds(tmp_path, clean_images):
+    out = tmp_path / "ens"
+    args = ["train", str(clean_images), "-m", "tone-net", "-o", str(out), "--steps", "2",
+            "--batch-size", "2", "--members", "2", "--seed", "5"]
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    members, card = load_members(out / "tone-net.npz")
+    assert [m["options"]["seed"] for m in card["members"]] == [5, 6]
+    alone = train_tone(clean_images, tmp_path / "seed6", ToneOptions(steps=2, pairs=2, seed=6))
+    for key, value in load_weights(alone)[0].items():  # a member is that seed's run, exactly
+        np.testing.assert_array_equal(members[1][key], value)
+    assert not np.array_equal(members[0]["head.weight"], members[1]["head.weight"])
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 2 and "not empty" in result.output
+    (out / "tone-net.npz").unlink()  # a finished run resumes to the same ensemble
+    result = CliRunner().invoke(main, [*args, "--resume"])
+    assert result.exit_code == 0, result.output
+    for key, value in load_members(out / "tone-net.npz")[0][1].items():
+        np.testing.assert_array_equal(members[1][key], value)
 
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")

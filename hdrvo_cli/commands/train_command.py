@@ -81,6 +81,10 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--feature-clip", type=click.FloatRange(0, min_open=True), metavar="C",
               help="tone-net with --feature-noise-weight: the target's CLAHE clip limit at "
                    "the feature end (default: the direct end's 2, i.e. the same target).")
+@click.option("--members", default=1, show_default=True, type=click.IntRange(1), metavar="K",
+              help="tone-net: train K networks, seeds --seed to --seed + K - 1 (in "
+                   "OUT/seed-<s>/), and write their ensemble OUT/tone-net.npz (run time "
+                   "averages their curves: less seed-to-seed variance, +0.7 ms per member).")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option("--threads", type=click.IntRange(1), help="torch CPU threads (default: torch's).")
@@ -92,7 +96,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
             noise_margin: float, feature_noise_weight: float | None,
-            feature_clip: float | None, seed: int,
+            feature_clip: float | None, members: int, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
     every image under DATA (well-exposed frames), captured anew under random lighting.
@@ -104,15 +108,17 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
     if threads:
         torch.set_num_threads(threads)
     if model == "tone-net":
-        from ..tone.train import ToneOptions, train_tone
+        from ..tone.train import ToneOptions, train_tone_ensemble
 
         options = ToneOptions(steps=steps, pairs=batch_size, lr=lr or ToneOptions.lr,
                               noise_weight=noise_weight,
                               noise_margin=noise_margin / 255,
                               feature_noise_weight=feature_noise_weight,
                               feature_clip=feature_clip, seed=seed)
-        weights = train_tone(data, out, options, init=init, resume=resume, overwrite=overwrite)
-        click.echo(f"tone-net: {weights} ({steps} steps)")
+        weights = train_tone_ensemble(data, out, options, members, init=init, resume=resume,
+                                      overwrite=overwrite)
+        click.echo(f"tone-net: {weights} ({steps} steps" +
+                   (f" x {members} members)" if members > 1 else ")"))
         return
     from ..training.loop import StageOptions, train
 

@@ -3,6 +3,7 @@ a second, no torch import)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -12,7 +13,7 @@ from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
 from ..modelfiles import VARIANTS, models_dir, shipped_weights
 from .curve import LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, coefficients, low_view
-from .weights import load_weights
+from .weights import load_members
 
 NAME = "tone-net"
 SMOOTHING = 0.5  # share of a new frame's coefficients in the running grid
@@ -29,22 +30,28 @@ class ToneEnhancer(Enhancer):
     convex combination of fresh predictions, so it cannot drift away from them; it restarts
     on :meth:`reset` (the caller resets on a resolution change and ``--reset-every``).
 
-    ``profile`` (a :data:`PROFILES` key; default ``balanced``) applies to networks trained
-    with profiles: ``direct`` passes on the least noise (DSO), ``feature`` the most local
-    contrast (ORB-SLAM). A network without profiles accepts only the default.
+    ``members``: one network's parameters, or several (an ensemble of seeds), whose fresh
+    grids are averaged. ``profile`` (a :data:`PROFILES` key; default ``balanced``) applies to
+    networks trained with profiles: ``direct`` passes on the least noise (DSO), ``feature``
+    the most local contrast (ORB-SLAM). A network without profiles accepts only the default.
     """
 
     name = NAME
     recurrent = True
 
-    def __init__(self, params: dict[str, np.ndarray], card: dict | None = None,
+    def __init__(self, members: dict[str, np.ndarray] | Sequence[dict[str, np.ndarray]],
+                 card: dict | None = None,
                  smoothing: float = SMOOTHING, profile: str | None = None) -> None:
         if not 0.0 < smoothing <= 1.0:
             raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {smoothing}")
         if profile is not None and profile not in PROFILES:
             raise HdrvoError(f"unknown tone-net profile '{profile}'; choose one of "
                              f"{', '.join(PROFILES)}")
-        channels = params["conv1.weight"].shape[1]
+        self.members = [members] if isinstance(members, dict) else list(members)
+        channels = {params["conv1.weight"].shape[1] for params in self.members}
+        if len(channels) != 1:
+            raise HdrvoError("tone-net ensemble members take different inputs")
+        channels = channels.pop()
         if channels not in (VIEW_CHANNELS, VIEW_CHANNELS + 1):
             raise HdrvoError(f"tone-net weights take {channels} view channels, not "
                              f"{VIEW_CHANNELS} or {VIEW_CHANNELS + 1}")
@@ -55,7 +62,7 @@ class ToneEnhancer(Enhancer):
         self.profile = profile or DEFAULT_PROFILE
         if self.profile != DEFAULT_PROFILE:  # as the registry names it, for reports and logs
             self.name = f"{NAME}-{self.profile}"
-        self.params, self.card, self.smoothing = params, card or {}, smoothing
+        self.card, self.smoothing = card or {}, smoothing
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
         self._grid: np.ndarray | None = None
@@ -71,7 +78,12 @@ class ToneEnhancer(Enhancer):
 
     def grid(self, image: np.ndarray) -> np.ndarray:
         """Advance the state with ``image`` and return the grid applied to it."""
-        fresh = coefficients(self.params, self.view(image))
+        view = self.view(image)
+        fresh = coefficients(self.members[0], view)
+        for params in self.members[1:]:
+            fresh += coefficients(params, view)
+        if len(self.members) > 1:
+            fresh /= len(self.members)
         if self._grid is None:
             self._grid = fresh
         else:
@@ -87,9 +99,9 @@ class ToneEnhancer(Enhancer):
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
                   profile: str | None = None, **_) -> ToneEnhancer:
     """Registry factory: the shipped ``tone-net`` (``tone-net-<profile>``: at that profile)
-    or a ``.npz`` weights path. ``threads`` sets OpenCV's threads for the whole process (1 is
-    best beside a VO on 2 cores); the torch networks' device and precision options do not
-    apply and are ignored."""
+    or a ``.npz`` weights path (a single network or an ensemble). ``threads`` sets OpenCV's
+    threads for the whole process (1 is best beside a VO on 2 cores); the torch networks'
+    device and precision options do not apply and are ignored."""
     if threads is not None:
         if threads < 1:
             raise HdrvoError(f"threads must be >= 1, got {threads}")
@@ -103,5 +115,5 @@ def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
                              f"{models_dir()}")
     else:
         path = Path(model)
-    params, card = load_weights(path)
-    return ToneEnhancer(params, card, profile=profile)
+    members, card = load_members(path)
+    return ToneEnhancer(members, card, profile=profile)

@@ -45,7 +45,7 @@ from ..frames.atomic import atomic_path, atomic_write_csv
 from ..progress import progress_bar
 from .data import TARGET_CLIP, collect_images, training_batch
 from .model import ToneNet
-from .weights import load_weights, save_weights
+from .weights import load_weights, save_ensemble, save_weights
 
 log = logging.getLogger("hdrvo")
 GRAD_SCALES = (1, 2, 4)
@@ -204,8 +204,9 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
         atomic_write_csv(out / "log.csv", columns, [[row[k] for k in columns] for row in history])
         return weights
 
+    weights = out / "tone-net.npz"
     with progress_bar(unit="steps/s") as bar:
-        task = bar.add_task("tone-net", total=options.steps, completed=step)
+        task = bar.add_task(f"tone-net seed {options.seed}", total=options.steps, completed=step)
         while step < options.steps:
             started = time.perf_counter()
             inputs, targets = training_batch(train_images, options.pairs, rng, gen, clips)
@@ -229,3 +230,26 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
                 weights = save()
     return weights
 
+
+
+def train_tone_ensemble(data: Path, out: Path, options: ToneOptions, members: int, *,
+                        init: Path | None = None, resume: bool = False,
+                        overwrite: bool = False) -> Path:
+    """Train ``members`` tone-nets alike but for their seeds (``options.seed``, ``+1`` ...)
+    under ``out/seed-<s>/`` (each as :func:`train_tone`, one after the other; ``resume``
+    continues each where it stopped and starts the missing ones) and write their ensemble
+    ``out/tone-net.npz``. One network alone varies from seed to seed about as much as
+    training recipes differ on VO; the ensemble averages that variance out. Returns the
+    ensemble's weights."""
+    out = Path(out)
+    if members < 2:
+        return train_tone(data, out, options, init=init, resume=resume, overwrite=overwrite)
+    if out.exists() and any(out.iterdir()) and not (resume or overwrite):
+        raise HdrvoError(f"{out} is not empty; pass --resume to continue or --overwrite")
+    paths = []
+    for seed in range(options.seed, options.seed + members):
+        folder = out / f"seed-{seed}"
+        paths.append(train_tone(data, folder, dataclasses.replace(options, seed=seed), init=init,
+                                resume=resume and (folder / "checkpoint.pt").is_file(),
+                                overwrite=overwrite))
+    return save_ensemble(out / "tone-net.npz", paths)

@@ -2,7 +2,9 @@
 
 Read with ``numpy.load(..., allow_pickle=False)`` only, so loading a weights file cannot run
 code and needs no torch. Keys: ``card`` (a 0-d string array, the JSON card) and one array
-per parameter (``conv1.weight`` ...).
+per parameter (``conv1.weight`` ...). An *ensemble* (:func:`save_ensemble`: networks trained
+alike from different seeds, averaged at run time) holds each member's parameters under
+``m<i>.`` (``m0.conv1.weight`` ...) and the members' cards in its card's ``members``.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+from collections.abc import Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -42,9 +45,8 @@ def save_weights(path: str | Path, net: ToneNet, card: dict | None = None) -> Pa
     return Path(path)
 
 
-def load_weights(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
-    """``(params, card)`` from a tone-net ``.npz``; a bad file raises :class:`HdrvoError`."""
-    path = Path(path)
+def _read(path: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Every array and the card of a tone-net ``.npz``, after the format check."""
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
@@ -62,6 +64,58 @@ def load_weights(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
                          "(a three-channel view and a per-cell shadow offset): retrain it")
     if found != FORMAT:
         raise HdrvoError(f"{path} is not a tone-net weights file (no '{FORMAT}' header)")
-    if set(arrays) != _KEYS or any(a.dtype != np.float32 for a in arrays.values()):
+    if any(a.dtype != np.float32 for a in arrays.values()):
         raise HdrvoError(f"{path}: parameters do not fit tone-net")
     return arrays, card
+
+
+def load_members(path: str | Path) -> tuple[list[dict[str, np.ndarray]], dict]:
+    """``(members, card)`` from a tone-net ``.npz``: one parameter dict per network (one for a
+    single network); a bad file raises :class:`HdrvoError`."""
+    path = Path(path)
+    arrays, card = _read(path)
+    if "members" not in card:
+        members = [arrays]
+    else:
+        prefixes = [f"m{i}." for i in range(len(card["members"]))]
+        members = [{k[len(pre):]: v for k, v in arrays.items() if k.startswith(pre)}
+                   for pre in prefixes]
+        if sum(map(len, members)) != len(arrays):
+            members = []
+    if not members or any(set(m) != _KEYS for m in members):
+        raise HdrvoError(f"{path}: parameters do not fit tone-net")
+    if len({m["conv1.weight"].shape for m in members}) > 1:
+        raise HdrvoError(f"{path}: the ensemble's members take different inputs")
+    return members, card
+
+
+def load_weights(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """``(params, card)`` of a single tone-net (not an ensemble), e.g. to fine-tune it."""
+    members, card = load_members(path)
+    if len(members) > 1:
+        raise HdrvoError(f"{path} is an ensemble of {len(members)} tone-nets; give one of "
+                         "its members' weights")
+    return members[0], card
+
+
+def save_ensemble(path: str | Path, members: Sequence[str | Path]) -> Path:
+    """Write the single networks ``members`` (weights files) to ``path`` as one ensemble:
+    run time averages their coefficient grids. Returns ``path``."""
+    if len(members) < 2:
+        raise HdrvoError("an ensemble needs at least two members")
+    loaded = [load_weights(member) for member in members]
+    if len({params["conv1.weight"].shape for params, _ in loaded}) > 1:
+        raise HdrvoError("ensemble members must take the same inputs (all with profiles, "
+                         "or none)")
+    first = loaded[0][1]
+    card = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "hdrvo_version": __version__, "format": FORMAT,
+            **{k: first[k] for k in ("architecture", "recurrent", "output") if k in first},
+            "ensemble": "the mean of the members' coefficient grids",
+            "members": [{"path": str(member), **member_card}
+                        for member, (_, member_card) in zip(members, loaded, strict=True)]}
+    arrays = {f"m{i}.{k}": v for i, (params, _) in enumerate(loaded) for k, v in params.items()}
+    buffer = io.BytesIO()
+    np.savez(buffer, card=np.array(json.dumps(card)), **arrays)
+    atomic_write(Path(path), buffer.getvalue())
+    return Path(path)
