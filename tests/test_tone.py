@@ -282,6 +282,13 @@ def test_training_runs_and_resume_is_bit_identical(tmp_path, clean_images, monke
     for key in a:
         np.testing.assert_array_equal(a[key], b[key])
     assert (tmp_path / "b" / "log.csv").read_text().count("\n") == 3  # header + 2 rows
+    state = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    del state["options"]["feature_clip"]  # as written before that option existed
+    torch.save(state, tmp_path / "b" / "checkpoint.pt")
+    train_tone(clean_images, tmp_path / "b", options, resume=True)
+    with pytest.raises(HdrvoError, match="other options"):
+        train_tone(clean_images, tmp_path / "b", ToneOptions(steps=4, pairs=2, save_every=2,
+                                                             noise_weight=1.0), resume=True)
 
 
 def test_train_command_trains_tone_net(tmp_path, clean_images):

@@ -180,7 +180,9 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     rng, gen = np.random.default_rng(options.seed), torch.Generator().manual_seed(options.seed)
     if resume:
         state = torch.load(checkpoint, weights_only=False)
-        if state["options"] != dataclasses.asdict(options):
+        # an option added since the checkpoint was written ran at its default
+        defaults = {f.name: f.default for f in dataclasses.fields(ToneOptions)}
+        if {**defaults, **state["options"]} != dataclasses.asdict(options):
             raise HdrvoError(f"--resume: {checkpoint} was made with other options "
                              f"{state['options']}")
         net.load_state_dict(state["model"])
