@@ -3,6 +3,7 @@ the streaming state, training (resume is bit-identical) and the shipped weights.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -20,7 +21,7 @@ from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.modelfiles import VARIANTS, models_dir
 from hdrvo_cli.tone import train as tone_train
 from hdrvo_cli.tone.curve import LOW_H, LOW_W, apply_curve, coefficients, low_view, noise_map
-from hdrvo_cli.tone.data import CROP, training_batch
+from hdrvo_cli.tone.data import CROP, collect_images, training_batch
 from hdrvo_cli.tone.enhancer import DEFAULT_PROFILE, PROFILES, ToneEnhancer, tone_enhancer
 from hdrvo_cli.tone.model import ToneNet
 from hdrvo_cli.tone.train import ToneOptions, train_tone
@@ -352,6 +353,36 @@ def test_train_command_trains_an_ensemble_of_seeds(tmp_path, clean_images):
     assert result.exit_code == 0, result.output
     for key, value in load_members(out / "tone-net.npz")[0][1].items():
         np.testing.assert_array_equal(members[1][key], value)
+
+
+def test_distilling_an_ensemble_pulls_the_student_towards_it(tmp_path, clean_images):
+    nets = [_random_net(seed, profiles=True) for seed in (1, 2)]
+    paths = [save_weights(tmp_path / f"m{i}.npz", net) for i, net in enumerate(nets)]
+    teacher_path = save_ensemble(tmp_path / "teacher.npz", paths)
+    teacher = tone_train.load_teacher(teacher_path, profiles=True)
+    images = collect_images(clean_images)
+    inputs, _ = training_batch(images, 2, np.random.default_rng(7),
+                               torch.Generator().manual_seed(7))
+    tolerance = torch.tensor([0.2, 0.9])
+    both = torch.cat([tolerance, tolerance])
+    with torch.no_grad():  # the teacher is the mean of its members' grids, as at run time
+        grids = [net.grid(net.view(inputs, both)) for net in nets]
+        np.testing.assert_allclose(teacher(inputs, both)[1], torch.stack(grids).mean(0), atol=1e-6)
+
+    def distance(weights: Path) -> float:
+        student = tone_train.load_teacher(weights, profiles=True)  # one network, frozen
+        with torch.no_grad():
+            return float((student(inputs, both)[0] - teacher(inputs, both)[0]).abs().mean())
+
+    options = ToneOptions(steps=40, pairs=2, save_every=40, feature_noise_weight=0.5,
+                          teacher=str(teacher_path))
+    start = train_tone(clean_images, tmp_path / "start", dataclasses.replace(options, steps=1))
+    student = train_tone(clean_images, tmp_path / "student", options)
+    assert load_weights(student)[1]["options"]["teacher"] == str(teacher_path)
+    assert distance(student) < 0.5 * distance(start)
+    with pytest.raises(HdrvoError, match="have profiles"):
+        train_tone(clean_images, tmp_path / "plain", ToneOptions(steps=1, pairs=2,
+                                                                 teacher=str(teacher_path)))
 
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")

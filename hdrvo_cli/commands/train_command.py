@@ -81,6 +81,9 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--feature-clip", type=click.FloatRange(0, min_open=True), metavar="C",
               help="tone-net with --feature-noise-weight: the target's CLAHE clip limit at "
                    "the feature end (default: the direct end's 2, i.e. the same target).")
+@click.option("--teacher", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="tone-net: distil these tone-net weights (e.g. an ensemble): each "
+                   "capture's target is the teacher's output instead of the CLAHE target.")
 @click.option("--members", default=1, show_default=True, type=click.IntRange(1), metavar="K",
               help="tone-net: train K networks, seeds --seed to --seed + K - 1 (in "
                    "OUT/seed-<s>/), and write their ensemble OUT/tone-net.npz (run time "
@@ -96,7 +99,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
             noise_margin: float, feature_noise_weight: float | None,
-            feature_clip: float | None, members: int, seed: int,
+            feature_clip: float | None, teacher: Path | None, members: int, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
     every image under DATA (well-exposed frames), captured anew under random lighting.
@@ -114,7 +117,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
                               noise_weight=noise_weight,
                               noise_margin=noise_margin / 255,
                               feature_noise_weight=feature_noise_weight,
-                              feature_clip=feature_clip, seed=seed)
+                              feature_clip=feature_clip,
+                              teacher=None if teacher is None else str(teacher), seed=seed)
         weights = train_tone_ensemble(data, out, options, members, init=init, resume=resume,
                                       overwrite=overwrite)
         click.echo(f"tone-net: {weights} ({steps} steps" +

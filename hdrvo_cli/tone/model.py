@@ -28,6 +28,13 @@ from .curve import (
 ARCHITECTURE = "tone-net"
 
 
+def apply_grid(x: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+    """``(B, 1, H, W)`` frames and ``(B, 3, h, w)`` grids -> ``(B, 1, H, W)`` in (0, 1): the
+    curves upsampled bilinearly and applied per pixel (as :func:`curve.apply_curve`)."""
+    up = F.interpolate(grid, size=x.shape[-2:], mode="bilinear", align_corners=False)
+    return torch.sigmoid(up[:, :1] + up[:, 1:2] * torch.log(x.float() + up[:, 2:]))
+
+
 class ToneNet(nn.Module):
     """``forward(x, tolerance)``: ``(B, 1, H, W)`` float32 [0, 1] -> ``(y, grid)`` with ``y``
     ``(B, 1, H, W)`` in (0, 1) and ``grid`` ``(B, 3, LOW_H / 4, LOW_W / 4)`` (beta, gamma,
@@ -84,10 +91,23 @@ class ToneNet(nn.Module):
     def forward(self, x: torch.Tensor, tolerance: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         grid = self.grid(self.view(x, tolerance))
-        up = F.interpolate(grid, size=x.shape[-2:], mode="bilinear", align_corners=False)
-        y = torch.sigmoid(up[:, :1] + up[:, 1:2] * torch.log(x.float() + up[:, 2:]))
-        return y, grid
+        return apply_grid(x, grid), grid
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The parameters as float32 NumPy arrays, keyed as :func:`curve.coefficients` reads."""
         return {k: v.detach().float().cpu().numpy().copy() for k, v in self.state_dict().items()}
+
+
+class ToneEnsemble(nn.Module):
+    """Networks whose grids are averaged (:class:`hdrvo_cli.tone.enhancer.ToneEnhancer` with
+    several members, in torch): ``forward(x, tolerance)`` as :class:`ToneNet`'s."""
+
+    def __init__(self, members: list[ToneNet]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+
+    def forward(self, x: torch.Tensor, tolerance: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        view = self.members[0].view(x, tolerance)
+        grid = torch.stack([member.grid(view) for member in self.members]).mean(0)
+        return apply_grid(x, grid), grid

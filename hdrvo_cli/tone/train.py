@@ -26,6 +26,10 @@ contrast and corners even where that passes on noise); with ``feature_clip`` the
 CLAHE clip limit goes along, from :data:`~hdrvo_cli.tone.data.TARGET_CLIP` to
 ``feature_clip`` (the target image is the blend of the two). One network then serves both
 families, chosen per run (:data:`hdrvo_cli.tone.enhancer.PROFILES`).
+
+With ``teacher`` (distillation) each capture's target is instead the teacher's output for
+that capture (the other terms stay): one network learns to reproduce a tone-net ensemble
+(:func:`train_tone_ensemble`) at the run-time cost of one member.
 """
 
 from __future__ import annotations
@@ -43,9 +47,10 @@ import torch.nn.functional as F
 from ..errors import HdrvoError
 from ..frames.atomic import atomic_path, atomic_write_csv
 from ..progress import progress_bar
+from .curve import VIEW_CHANNELS
 from .data import TARGET_CLIP, collect_images, training_batch
-from .model import ToneNet
-from .weights import load_weights, save_ensemble, save_weights
+from .model import ToneEnsemble, ToneNet
+from .weights import load_members, load_weights, save_ensemble, save_weights
 
 log = logging.getLogger("hdrvo")
 GRAD_SCALES = (1, 2, 4)
@@ -65,6 +70,7 @@ class ToneOptions:
     noise_margin: float = 0.0  # [0, 1]: per-pixel noise differences below this are free
     feature_noise_weight: float | None = None  # the noise weight at tolerance 1 (profiles)
     feature_clip: float | None = None  # the target's CLAHE clip limit at tolerance 1
+    teacher: str | None = None  # tone-net weights (an ensemble) whose outputs are the targets
     smooth_weight: float = 0.05
     seed: int = 0
     save_every: int = 500
@@ -88,9 +94,10 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
               options: ToneOptions, tolerance: torch.Tensor | None = None
               ) -> tuple[torch.Tensor, dict[str, float]]:
     """The loss above for ``inputs`` ``(2P, 1, h, w)``, ``targets`` ``(P, 1, h, w)`` (or
-    ``(P, 2, h, w)``: the targets at tolerance 0 and 1, blended by ``tolerance``) and, for a
-    network with profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]."""
-    pairs = targets.shape[0]
+    ``(P, 2, h, w)``: the targets at tolerance 0 and 1, blended by ``tolerance``; or
+    ``(2P, 1, h, w)``: one per capture, a teacher's outputs) and, for a network with
+    profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]."""
+    pairs = inputs.shape[0] // 2
     if targets.shape[1] == 2:
         targets = torch.lerp(targets[:, :1], targets[:, 1:], tolerance[:, None, None, None])
     both_t = None if tolerance is None else torch.cat([tolerance, tolerance])
@@ -98,7 +105,7 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
         y, grid = net(inputs, both_t)
     y = y.float()
     noisy = pairs // 2  # the first pairs share their lighting (data.training_batch)
-    both = torch.cat([targets, targets])
+    both = targets if targets.shape[0] == 2 * pairs else torch.cat([targets, targets])
     fit = F.l1_loss(y, both)
     grad = sum(F.l1_loss(_diffs(F.avg_pool2d(y, k)), _diffs(F.avg_pool2d(both, k)))
                for k in GRAD_SCALES)
@@ -128,6 +135,32 @@ def _tolerance(options: ToneOptions, pairs: int, gen: torch.Generator) -> torch.
     return torch.rand(pairs, generator=gen)
 
 
+def load_teacher(path: str | Path, profiles: bool) -> ToneEnsemble:
+    """The tone-net (one network or an ensemble) at ``path`` in torch, frozen, for
+    distillation; its inputs must match the student's (``profiles``)."""
+    members, _ = load_members(path)
+    nets = []
+    for params in members:
+        width, channels = params["conv1.weight"].shape[:2]
+        if channels != VIEW_CHANNELS + profiles:
+            raise HdrvoError(f"--teacher {path}: its networks "
+                             f"{'have' if channels > VIEW_CHANNELS else 'lack'} profiles, the "
+                             "student's must match (--feature-noise-weight)")
+        net = ToneNet(int(width), profiles=profiles)
+        net.load_state_dict({k: torch.from_numpy(v) for k, v in params.items()})
+        nets.append(net)
+    return ToneEnsemble(nets).eval().requires_grad_(False)
+
+
+def _teach(teacher: ToneEnsemble | None, inputs: torch.Tensor, targets: torch.Tensor,
+           tolerance: torch.Tensor | None) -> torch.Tensor:
+    """The targets: the teacher's output for every capture where there is a teacher."""
+    if teacher is None:
+        return targets
+    with torch.no_grad():
+        return teacher(inputs, None if tolerance is None else torch.cat([tolerance, tolerance]))[0]
+
+
 def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple:
     """Fixed validation batch ``(inputs, targets, tolerance)``."""
     rng, gen = np.random.default_rng((options.seed, 1)), torch.Generator().manual_seed(1)
@@ -149,6 +182,8 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
                          "lighting pairs")
     if options.feature_clip is not None and options.feature_noise_weight is None:
         raise HdrvoError("--feature-clip needs --feature-noise-weight (a model with profiles)")
+    if options.teacher is not None and options.feature_clip is not None:
+        raise HdrvoError("--teacher replaces the CLAHE target: --feature-clip does not apply")
     checkpoint = out / "checkpoint.pt"
     if out.exists() and any(out.iterdir()) and not (resume or overwrite):
         raise HdrvoError(f"{out} is not empty; pass --resume to continue or --overwrite")
@@ -158,10 +193,13 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     images = collect_images(data)
     val_images = images[::10]
     train_images = [im for i, im in enumerate(images) if i % 10] or images
+    profiles = options.feature_noise_weight is not None
+    teacher = None if options.teacher is None else load_teacher(options.teacher, profiles)
     val_inputs, val_targets, val_tolerance = _validation(val_images, options)
+    val_targets = _teach(teacher, val_inputs, val_targets, val_tolerance)
     clips = _clips(options)
     torch.manual_seed(options.seed)
-    net = ToneNet(options.width, profiles=options.feature_noise_weight is not None)
+    net = ToneNet(options.width, profiles=profiles)
     card: dict = {"training_data": str(data), "images": len(images),
                   "options": dataclasses.asdict(options)}
     if init is not None:
@@ -213,6 +251,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
             started = time.perf_counter()
             inputs, targets = training_batch(train_images, options.pairs, rng, gen, clips)
             tolerance = _tolerance(options, options.pairs, gen)
+            targets = _teach(teacher, inputs, targets, tolerance)
             loss, parts = tone_loss(net, inputs, targets, options, tolerance)
             opt.zero_grad(set_to_none=True)
             loss.backward()
