@@ -28,8 +28,9 @@ CLAHE clip limit goes along, from :data:`~hdrvo_cli.tone.data.TARGET_CLIP` to
 families, chosen per run (:data:`hdrvo_cli.tone.enhancer.PROFILES`).
 
 With ``teacher`` (distillation) each capture's target is instead the teacher's output for
-that capture (the other terms stay): one network learns to reproduce a tone-net ensemble
-(:func:`train_tone_ensemble`) at the run-time cost of one member.
+that capture, and the invariance and TV terms are dropped (the teacher's outputs carry its
+own; the noise term stays at the weights given, 0 for pure distillation): one network learns
+to reproduce a tone-net ensemble (:func:`train_tone_ensemble`) at the cost of one member.
 """
 
 from __future__ import annotations
@@ -116,8 +117,10 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
     weighted_noise = (excess.mean(dim=(1, 2, 3)) * weights).mean()
     smooth = (grid[..., 1:, :] - grid[..., :-1, :]).abs().mean() + \
         (grid[..., :, 1:] - grid[..., :, :-1]).abs().mean()
-    total = fit + options.grad_weight * grad + options.invariance_weight * invariance + \
-        weighted_noise + options.smooth_weight * smooth
+    # a teacher's outputs (one target per capture) already carry its invariance and smoothness
+    kept = 0.0 if targets.shape[0] == 2 * pairs else 1.0
+    total = fit + options.grad_weight * grad + kept * options.invariance_weight * invariance + \
+        weighted_noise + kept * options.smooth_weight * smooth
     parts = {"loss": total.item(), "fit": fit.item(), "grad": grad.item(),
              "invariance": invariance.item(), "noise": noise.item(), "smooth": smooth.item()}
     return total, parts
@@ -161,6 +164,11 @@ def _teach(teacher: ToneEnsemble | None, inputs: torch.Tensor, targets: torch.Te
         return teacher(inputs, None if tolerance is None else torch.cat([tolerance, tolerance]))[0]
 
 
+def _check_empty(out: Path, resume: bool, overwrite: bool) -> None:
+    if out.exists() and any(out.iterdir()) and not (resume or overwrite):
+        raise HdrvoError(f"{out} is not empty; pass --resume to continue or --overwrite")
+
+
 def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple:
     """Fixed validation batch ``(inputs, targets, tolerance)``."""
     rng, gen = np.random.default_rng((options.seed, 1)), torch.Generator().manual_seed(1)
@@ -185,8 +193,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     if options.teacher is not None and options.feature_clip is not None:
         raise HdrvoError("--teacher replaces the CLAHE target: --feature-clip does not apply")
     checkpoint = out / "checkpoint.pt"
-    if out.exists() and any(out.iterdir()) and not (resume or overwrite):
-        raise HdrvoError(f"{out} is not empty; pass --resume to continue or --overwrite")
+    _check_empty(out, resume, overwrite)
     if resume and not checkpoint.is_file():
         raise HdrvoError(f"--resume: no checkpoint in {out}")
     out.mkdir(parents=True, exist_ok=True)
@@ -272,7 +279,6 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     return weights
 
 
-
 def train_tone_ensemble(data: Path, out: Path, options: ToneOptions, members: int, *,
                         init: Path | None = None, resume: bool = False,
                         overwrite: bool = False) -> Path:
@@ -285,8 +291,7 @@ def train_tone_ensemble(data: Path, out: Path, options: ToneOptions, members: in
     out = Path(out)
     if members < 2:
         return train_tone(data, out, options, init=init, resume=resume, overwrite=overwrite)
-    if out.exists() and any(out.iterdir()) and not (resume or overwrite):
-        raise HdrvoError(f"{out} is not empty; pass --resume to continue or --overwrite")
+    _check_empty(out, resume, overwrite)
     paths = []
     for seed in range(options.seed, options.seed + members):
         folder = out / f"seed-{seed}"

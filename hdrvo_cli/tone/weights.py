@@ -84,8 +84,6 @@ def load_members(path: str | Path) -> tuple[list[dict[str, np.ndarray]], dict]:
             members = []
     if not members or any(set(m) != _KEYS for m in members):
         raise HdrvoError(f"{path}: parameters do not fit tone-net")
-    if len({m["conv1.weight"].shape for m in members}) > 1:
-        raise HdrvoError(f"{path}: the ensemble's members take different inputs")
     return members, card
 
 
