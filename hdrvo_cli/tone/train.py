@@ -106,7 +106,10 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
         y, grid = net(inputs, both_t)
     y = y.float()
     noisy = pairs // 2  # the first pairs share their lighting (data.training_batch)
-    both = targets if targets.shape[0] == 2 * pairs else torch.cat([targets, targets])
+    # one target per capture: a teacher's outputs, which already carry its invariance and
+    # smoothness (those terms are dropped)
+    distil = targets.shape[0] == 2 * pairs
+    both = targets if distil else torch.cat([targets, targets])
     fit = F.l1_loss(y, both)
     grad = sum(F.l1_loss(_diffs(F.avg_pool2d(y, k)), _diffs(F.avg_pool2d(both, k)))
                for k in GRAD_SCALES)
@@ -117,8 +120,7 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
     weighted_noise = (excess.mean(dim=(1, 2, 3)) * weights).mean()
     smooth = (grid[..., 1:, :] - grid[..., :-1, :]).abs().mean() + \
         (grid[..., :, 1:] - grid[..., :, :-1]).abs().mean()
-    # a teacher's outputs (one target per capture) already carry its invariance and smoothness
-    kept = 0.0 if targets.shape[0] == 2 * pairs else 1.0
+    kept = 0.0 if distil else 1.0
     total = fit + options.grad_weight * grad + kept * options.invariance_weight * invariance + \
         weighted_noise + kept * options.smooth_weight * smooth
     parts = {"loss": total.item(), "fit": fit.item(), "grad": grad.item(),
