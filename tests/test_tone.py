@@ -1,5 +1,6 @@
-"""tone-net: NumPy inference against the torch model, the curve's guarantees, weights files,
-the streaming state, training (resume is bit-identical) and the shipped weights."""
+"""tone-net: inference (OpenCV DNN over a hand-written ONNX graph) against the torch model,
+the curve's guarantees, weights files, the streaming state, training (resume is
+bit-identical) and the shipped weights."""
 
 from __future__ import annotations
 
@@ -20,9 +21,10 @@ from hdrvo_cli.degrade import degrade_image
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.modelfiles import VARIANTS, models_dir
 from hdrvo_cli.tone import train as tone_train
-from hdrvo_cli.tone.curve import LOW_H, LOW_W, apply_curve, coefficients, low_view, noise_map
+from hdrvo_cli.tone.curve import LOW_H, LOW_W, apply_curve, low_view, noise_map
 from hdrvo_cli.tone.data import CROP, collect_images, training_batch
 from hdrvo_cli.tone.enhancer import DEFAULT_PROFILE, PROFILES, ToneEnhancer, tone_enhancer
+from hdrvo_cli.tone.forward import ToneForward, ensemble_onnx
 from hdrvo_cli.tone.model import ToneNet
 from hdrvo_cli.tone.train import ToneOptions, train_tone
 from hdrvo_cli.tone.weights import FORMAT, load_members, load_weights, save_ensemble, save_weights
@@ -46,14 +48,14 @@ class _Echo(torch.nn.Module):
 
 
 @pytest.mark.parametrize("shape", [(192, 256), (480, 752), (180, 240)])
-def test_numpy_inference_matches_the_torch_model(shape):
+def test_inference_matches_the_torch_model(shape):
     net = _random_net()
     image = np.random.default_rng(1).random(shape, dtype=np.float32)
     view = low_view(image)
     with torch.no_grad():
         grid = net.grid(torch.from_numpy(view)[None])[0].numpy()
         y_torch, _ = net(torch.from_numpy(image)[None, None])
-    ours = coefficients(net.arrays(), view)
+    ours = ToneForward([net.arrays()])(view)
     assert ours.shape == (3, LOW_H // 4, LOW_W // 4)
     np.testing.assert_allclose(ours, grid, atol=2e-5)
     if shape[0] % LOW_H == 0 and shape[1] % LOW_W == 0:  # torch's pooling == INTER_AREA here
@@ -61,7 +63,7 @@ def test_numpy_inference_matches_the_torch_model(shape):
 
 
 @pytest.mark.parametrize("profile", PROFILES)
-def test_numpy_inference_matches_the_torch_model_with_profiles(profile):
+def test_inference_matches_the_torch_model_with_profiles(profile):
     net = _random_net(2, profiles=True)
     with torch.no_grad():
         net.conv1.weight[:, 3].normal_(0, 1.0)  # make the tolerance channel matter
@@ -73,6 +75,30 @@ def test_numpy_inference_matches_the_torch_model_with_profiles(profile):
     np.testing.assert_allclose(enhancer.grid(image), grid[0].numpy(), atol=2e-5)
     enhancer.reset()
     np.testing.assert_allclose(enhancer(image), y_torch[0, 0].numpy(), atol=2e-5)
+
+
+def test_the_onnx_graph_is_valid_onnx_and_runs_the_ensemble_in_onnxruntime():
+    onnx = pytest.importorskip("onnx", reason="onnx not installed (pip install '.[test]')")
+    ort = pytest.importorskip("onnxruntime", reason="onnxruntime not installed")
+    nets = [_random_net(seed, profiles=True) for seed in (5, 6)]
+    data = ensemble_onnx([net.arrays() for net in nets])
+    onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
+    image = np.random.default_rng(4).random((192, 256), dtype=np.float32)
+    tolerance = torch.tensor([0.25])
+    with torch.no_grad():
+        view = nets[0].view(torch.from_numpy(image)[None, None], tolerance)
+        heads = [net.head(_last_features(net, view)) for net in nets]
+    session = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
+    (raw,) = session.run(None, {"view": view.numpy()})
+    np.testing.assert_allclose(raw, torch.cat(heads, 1).numpy(), atol=2e-5)
+
+
+def _last_features(net: ToneNet, view: torch.Tensor) -> torch.Tensor:
+    """The features tone-net's head reads (its forward up to the 1x1 head)."""
+    h = view
+    for name in ("conv1", "conv2", "conv3", "conv4"):
+        h = torch.relu(getattr(net, name)(h))
+    return torch.relu(net.conv5(h) + net.glob(h.mean(dim=(2, 3)))[:, :, None, None])
 
 
 def test_profiles_change_the_output_and_need_a_network_that_has_them():
@@ -117,7 +143,7 @@ def test_profile_noise_weight_goes_from_direct_to_feature():
 
 
 def test_curve_is_monotone_and_keeps_every_edge():
-    grid = coefficients(_random_net(3).arrays(), low_view(np.full((96, 128), 0.3, np.float32)))
+    grid = ToneForward([_random_net(3).arrays()])(low_view(np.full((96, 128), 0.3, np.float32)))
     ramp = np.tile(np.linspace(0, 1, 128, dtype=np.float32), (96, 1))
     out = apply_curve(ramp, grid)
     assert np.all(np.diff(out, axis=1) > 0)  # strictly increasing along every row
@@ -225,8 +251,8 @@ def test_streaming_state_is_a_moving_average_that_resets():
     enhancer = ToneEnhancer(_random_net().arrays(), smoothing=0.5)
     dark = np.full((96, 128), 0.05, np.float32)
     bright = np.full((96, 128), 0.6, np.float32)
-    fresh_dark = coefficients(enhancer.members[0], low_view(dark))
-    fresh_bright = coefficients(enhancer.members[0], low_view(bright))
+    forward = ToneForward(enhancer.members)
+    fresh_dark, fresh_bright = forward(low_view(dark)), forward(low_view(bright))
     np.testing.assert_allclose(enhancer.grid(dark), fresh_dark)
     np.testing.assert_allclose(enhancer.grid(bright), (fresh_dark + fresh_bright) / 2, atol=1e-6)
     for _ in range(30):

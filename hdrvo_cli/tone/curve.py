@@ -1,5 +1,6 @@
 """tone-net's image side, in NumPy/OpenCV only (no torch): the low-resolution view the network
-sees, its forward pass from plain arrays, and the tone curve applied at full resolution.
+sees, the bounds of its coefficients, and the tone curve applied at full resolution (the
+network itself runs in :mod:`hdrvo_cli.tone.forward`).
 
 The network looks at a ``LOW_H x LOW_W`` view of the frame: its area-downsampled copy, that
 copy's log, and the log of the local noise level (:func:`noise_map`: the frame's pixel noise,
@@ -53,50 +54,14 @@ def low_view(image: np.ndarray) -> np.ndarray:
                     ).astype(np.float32)
 
 
-def _conv3x3(x: np.ndarray, weight: np.ndarray, bias: np.ndarray, stride: int) -> np.ndarray:
-    """``(C, H, W)`` -> ``(O, H', W')``: zero-padded 3x3 convolution as one matrix product."""
-    c, h, w = x.shape
-    padded = np.zeros((c, h + 2, w + 2), np.float32)
-    padded[:, 1:-1, 1:-1] = x
-    oh, ow = (h - 1) // stride + 1, (w - 1) // stride + 1
-    cols = np.empty((c, 3, 3, oh, ow), np.float32)
-    for dy in range(3):
-        for dx in range(3):
-            rows = slice(dy, dy + stride * oh, stride)
-            cols[:, dy, dx] = padded[:, rows, dx : dx + stride * ow : stride]
-    out = _matmul(weight.reshape(weight.shape[0], -1), cols.reshape(c * 9, oh * ow))
-    return (out + bias[:, None]).reshape(-1, oh, ow)
-
-
-def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a @ b`` for float32 matrices through OpenCV's gemm: NumPy's threaded OpenBLAS spins
-    its threads after every call, which costs 10x on these tiny products when the cores are
-    shared (with a VO beside it, or any other process)."""
-    return cv2.gemm(np.ascontiguousarray(a), np.ascontiguousarray(b), 1.0, None, 0.0)
-
-
-def coefficients(params: dict[str, np.ndarray], view: np.ndarray) -> np.ndarray:
-    """The network's forward pass: ``(3, LOW_H, LOW_W)`` view -> ``(3, LOW_H / 4, LOW_W / 4)``
-    float32 grid of ``beta`` (unbounded), ``gamma`` (in ``[GAMMA_MIN, GAMMA_MAX]``) and
-    ``eps`` (in ``[EPS_MIN, EPS_MAX]``).
-
-    ``params`` maps ``<layer>.weight`` / ``<layer>.bias`` (and ``glob.*`` for the global
-    context vector) to float32 arrays, as written by :func:`hdrvo_cli.tone.weights.save_weights`.
-    """
-    h = view
-    for name in LAYERS[:4]:
-        h = np.maximum(_conv3x3(h, params[f"{name}.weight"], params[f"{name}.bias"],
-                                STRIDES.get(name, 1)), 0.0)
-    context = _matmul(params["glob.weight"], h.mean(axis=(1, 2))[:, None])[:, 0]
-    context += params["glob.bias"]
-    h = _conv3x3(h, params["conv5.weight"], params["conv5.bias"], 1) + context[:, None, None]
-    h = np.maximum(h, 0.0)
-    head = params["head.weight"].reshape(COEFFICIENTS, -1)
-    grid = _matmul(head, h.reshape(h.shape[0], -1)) + params["head.bias"][:, None]
-    grid = grid.reshape(COEFFICIENTS, *h.shape[1:])
-    grid[1] = GAMMA_MIN + (GAMMA_MAX - GAMMA_MIN) / (1.0 + np.exp(-grid[1]))
-    grid[2] = EPS_MIN + (EPS_MAX - EPS_MIN) / (1.0 + np.exp(-grid[2]))
-    return grid.astype(np.float32)
+def bound_coefficients(raw: np.ndarray) -> np.ndarray:
+    """``(..., 3, h, w)`` raw head outputs -> float32 coefficients, in place where ``raw`` is
+    float32: ``beta`` unbounded, ``gamma`` in ``[GAMMA_MIN, GAMMA_MAX]`` and ``eps`` in
+    ``[EPS_MIN, EPS_MAX]`` (sigmoids, as :class:`hdrvo_cli.tone.model.ToneNet` does)."""
+    grid = np.asarray(raw, np.float32)
+    grid[..., 1, :, :] = GAMMA_MIN + (GAMMA_MAX - GAMMA_MIN) / (1.0 + np.exp(-grid[..., 1, :, :]))
+    grid[..., 2, :, :] = EPS_MIN + (EPS_MAX - EPS_MIN) / (1.0 + np.exp(-grid[..., 2, :, :]))
+    return grid
 
 
 def apply_curve(image: np.ndarray, grid: np.ndarray) -> np.ndarray:

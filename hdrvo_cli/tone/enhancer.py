@@ -1,5 +1,5 @@
-"""tone-net as a streaming :class:`Enhancer` (NumPy and OpenCV only: starts in well under
-a second, no torch import)."""
+"""tone-net as a streaming :class:`Enhancer` (NumPy and OpenCV, the network through OpenCV's
+DNN module: starts in well under a second, no torch import)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ import numpy as np
 from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
 from ..modelfiles import VARIANTS, models_dir, shipped_weights
-from .curve import LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, coefficients, low_view
+from .curve import LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
+from .forward import ToneForward
 from .weights import load_members
 
 NAME = "tone-net"
@@ -65,6 +66,7 @@ class ToneEnhancer(Enhancer):
         self.card, self.smoothing = card or {}, smoothing
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
+        self._forward = ToneForward(self.members)
         self._grid: np.ndarray | None = None
 
     def view(self, image: np.ndarray) -> np.ndarray:
@@ -78,12 +80,7 @@ class ToneEnhancer(Enhancer):
 
     def grid(self, image: np.ndarray) -> np.ndarray:
         """Advance the state with ``image`` and return the grid applied to it."""
-        view = self.view(image)
-        fresh = coefficients(self.members[0], view)
-        for params in self.members[1:]:
-            fresh += coefficients(params, view)
-        if len(self.members) > 1:
-            fresh /= len(self.members)
+        fresh = self._forward(self.view(image))
         if self._grid is None:
             self._grid = fresh
         else:

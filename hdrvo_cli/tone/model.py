@@ -1,5 +1,6 @@
-"""tone-net in torch, for training: the same network as :mod:`hdrvo_cli.tone.curve` (which
-runs it in NumPy for inference) with differentiable downsampling and curve application."""
+"""tone-net in torch, for training: the same network as :mod:`hdrvo_cli.tone.forward` (which
+runs it through OpenCV's DNN module for inference) with differentiable downsampling and
+curve application."""
 
 from __future__ import annotations
 
@@ -94,7 +95,7 @@ class ToneNet(nn.Module):
         return apply_grid(x, grid), grid
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The parameters as float32 NumPy arrays, keyed as :func:`curve.coefficients` reads."""
+        """The parameters as float32 NumPy arrays, keyed as :class:`forward.ToneForward` reads."""
         return {k: v.detach().float().cpu().numpy().copy() for k, v in self.state_dict().items()}
 
 
