@@ -3,8 +3,8 @@ run by OpenCV's DNN module (no torch).
 
 Every member is its own branch of the graph from the shared view; their raw head outputs
 are concatenated, bounded (:func:`hdrvo_cli.tone.curve.bound_coefficients`) and averaged in
-NumPy. One ``forward`` call runs all members: at 160x120 three members take about 0.9 ms on
-one thread of this project's 2-core box, against 1.8 ms for the im2col matrix products in
+NumPy. One ``forward`` call runs all members: three take about 0.9 ms per frame of any size
+on one thread of this project's 2-core box, against 1.8 ms for the im2col matrix products in
 NumPy that it replaced.
 """
 
