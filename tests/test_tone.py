@@ -201,11 +201,16 @@ def test_weights_round_trip_and_bad_files(tmp_path):
     arrays = {**net.arrays(), "card": np.array(json.dumps({"format": FORMAT}))}
     arrays.pop("head.bias")
     np.savez(tmp_path / "short.npz", **arrays)
+    misshapen = {**net.arrays(), "card": np.array(json.dumps({"format": FORMAT}))}
+    misshapen["conv3.weight"] = misshapen["conv3.weight"][:, :16]  # would run as 2 groups
+    np.savez(tmp_path / "misshapen.npz", **misshapen)
     old = {**net.arrays(), "card": np.array(json.dumps({"format": "hdrvo-tone/1"}))}
     np.savez(tmp_path / "old.npz", **old)
-    for name in ("junk", "nocard", "pickled", "short", "old", "missing"):
+    for name in ("junk", "nocard", "pickled", "short", "misshapen", "old", "missing"):
         with pytest.raises(HdrvoError):
             load_weights(tmp_path / f"{name}.npz")
+    with pytest.raises(HdrvoError, match="do not fit"):
+        load_weights(tmp_path / "misshapen.npz")
     with pytest.raises(HdrvoError, match="retrain"):
         load_weights(tmp_path / "old.npz")
 

@@ -22,7 +22,7 @@ import numpy as np
 from .. import __version__
 from ..errors import HdrvoError
 from ..frames.atomic import atomic_write
-from .curve import LAYERS
+from .curve import COEFFICIENTS, LAYERS
 
 if TYPE_CHECKING:
     from .model import ToneNet
@@ -69,6 +69,21 @@ def _read(path: Path) -> tuple[dict[str, np.ndarray], dict]:
     return arrays, card
 
 
+def _shapes_fit(params: dict[str, np.ndarray]) -> bool:
+    """Whether one network's parameters have the shapes :class:`ToneNet` gives them, for the
+    width and view channels of its first layer."""
+    width, channels = params["conv1.weight"].shape[:2]
+    wide = 2 * width
+    inputs = {"conv1": channels, "conv2": width}
+    expected = {"glob.weight": (wide, wide), "glob.bias": (wide,),
+                "head.weight": (COEFFICIENTS, wide, 1, 1), "head.bias": (COEFFICIENTS,)}
+    for name in LAYERS[:-1]:
+        out = width if name == "conv1" else wide
+        expected[f"{name}.weight"] = (out, inputs.get(name, wide), 3, 3)
+        expected[f"{name}.bias"] = (out,)
+    return all(params[key].shape == shape for key, shape in expected.items())
+
+
 def load_members(path: str | Path) -> tuple[list[dict[str, np.ndarray]], dict]:
     """``(members, card)`` from a tone-net ``.npz``: one parameter dict per network (one for a
     single network); a bad file raises :class:`HdrvoError`."""
@@ -82,7 +97,7 @@ def load_members(path: str | Path) -> tuple[list[dict[str, np.ndarray]], dict]:
                    for pre in prefixes]
         if sum(map(len, members)) != len(arrays):
             members = []
-    if not members or any(set(m) != _KEYS for m in members):
+    if not members or any(set(m) != _KEYS or not _shapes_fit(m) for m in members):
         raise HdrvoError(f"{path}: parameters do not fit tone-net")
     return members, card
 
