@@ -87,18 +87,10 @@ def test_the_onnx_graph_is_valid_onnx_and_runs_the_ensemble_in_onnxruntime():
     tolerance = torch.tensor([0.25])
     with torch.no_grad():
         view = nets[0].view(torch.from_numpy(image)[None, None], tolerance)
-        heads = [net.head(_last_features(net, view)) for net in nets]
+        heads = [net.head(net.features(view)) for net in nets]
     session = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
     (raw,) = session.run(None, {"view": view.numpy()})
     np.testing.assert_allclose(raw, torch.cat(heads, 1).numpy(), atol=2e-5)
-
-
-def _last_features(net: ToneNet, view: torch.Tensor) -> torch.Tensor:
-    """The features tone-net's head reads (its forward up to the 1x1 head)."""
-    h = view
-    for name in ("conv1", "conv2", "conv3", "conv4"):
-        h = torch.relu(getattr(net, name)(h))
-    return torch.relu(net.conv5(h) + net.glob(h.mean(dim=(2, 3)))[:, :, None, None])
 
 
 def test_profiles_change_the_output_and_need_a_network_that_has_them():

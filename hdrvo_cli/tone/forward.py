@@ -77,5 +77,4 @@ class ToneForward:
     def __call__(self, view: np.ndarray) -> np.ndarray:
         self._net.setInput(np.ascontiguousarray(view, np.float32)[None])
         raw = self._net.forward().reshape(self.count, COEFFICIENTS, GRID_H, GRID_W)
-        grids = bound_coefficients(raw)
-        return grids[0].copy() if self.count == 1 else grids.mean(axis=0, dtype=np.float32)
+        return bound_coefficients(raw).mean(axis=0, dtype=np.float32)

@@ -77,14 +77,18 @@ class ToneNet(nn.Module):
             parts.append(tolerance.to(x.dtype)[:, None, None, None].expand_as(low))
         return torch.cat(parts, 1)
 
-    def grid(self, view: torch.Tensor) -> torch.Tensor:
-        """``(B, 3, LOW_H, LOW_W)`` view -> ``(B, 3, LOW_H / 4, LOW_W / 4)`` coefficients."""
+    def features(self, view: torch.Tensor) -> torch.Tensor:
+        """``(B, 3, LOW_H, LOW_W)`` view -> ``(B, 2 width, LOW_H / 4, LOW_W / 4)``: what the
+        1x1 head reads (the convolutions and the global context)."""
         h = view
         for name in LAYERS[:4]:
             h = F.relu(getattr(self, name)(h))
         context = self.glob(h.mean(dim=(2, 3)))
-        h = F.relu(self.conv5(h) + context[:, :, None, None])
-        beta, gamma, eps = self.head(h).float().unbind(1)
+        return F.relu(self.conv5(h) + context[:, :, None, None])
+
+    def grid(self, view: torch.Tensor) -> torch.Tensor:
+        """``(B, 3, LOW_H, LOW_W)`` view -> ``(B, 3, LOW_H / 4, LOW_W / 4)`` coefficients."""
+        beta, gamma, eps = self.head(self.features(view)).float().unbind(1)
         gamma = GAMMA_MIN + (GAMMA_MAX - GAMMA_MIN) * torch.sigmoid(gamma)
         eps = EPS_MIN + (EPS_MAX - EPS_MIN) * torch.sigmoid(eps)
         return torch.stack([beta, gamma, eps], 1)
