@@ -37,6 +37,15 @@ LAYERS = ("conv1", "conv2", "conv3", "conv4", "conv5", "head")  # 3x3 convs, the
 STRIDES = {"conv2": 2, "conv3": 2}
 
 
+def layer_channels(width: int, view_channels: int) -> dict[str, tuple[int, int]]:
+    """``(in, out)`` channels of every layer of a tone-net (``LAYERS`` and the global context
+    ``glob``) whose first layer has ``width`` channels and sees ``view_channels``."""
+    wide = 2 * width
+    return {"conv1": (view_channels, width), "conv2": (width, wide), "conv3": (wide, wide),
+            "conv4": (wide, wide), "conv5": (wide, wide), "glob": (wide, wide),
+            "head": (wide, COEFFICIENTS)}
+
+
 def noise_map(image: np.ndarray) -> np.ndarray:
     """``(H, W)`` float32 [0, 1] -> ``(LOW_H, LOW_W)`` float32 >= 0: the local noise standard
     deviation (Immerkaer's estimator, reflected borders, area-averaged to the view)."""

@@ -10,7 +10,6 @@ import torch.nn.functional as F
 from torch import nn
 
 from .curve import (
-    COEFFICIENTS,
     EPS_MAX,
     EPS_MIN,
     GAMMA_MAX,
@@ -24,6 +23,7 @@ from .curve import (
     STRIDES,
     VIEW_CHANNELS,
     VIEW_EPS,
+    layer_channels,
 )
 
 ARCHITECTURE = "tone-net"
@@ -51,13 +51,12 @@ class ToneNet(nn.Module):
     def __init__(self, width: int = 16, profiles: bool = False) -> None:
         super().__init__()
         self.config = {"width": width, "profiles": profiles}
-        c, c2 = width, 2 * width
-        channels = {"conv1": (VIEW_CHANNELS + profiles, c), "conv2": (c, c2),
-                    "conv3": (c2, c2), "conv4": (c2, c2), "conv5": (c2, c2)}
-        for name, (cin, cout) in channels.items():
-            setattr(self, name, nn.Conv2d(cin, cout, 3, stride=STRIDES.get(name, 1), padding=1))
-        self.glob = nn.Linear(c2, c2)
-        self.head = nn.Conv2d(c2, COEFFICIENTS, 1)
+        channels = layer_channels(width, VIEW_CHANNELS + profiles)
+        for name in LAYERS[:-1]:
+            setattr(self, name, nn.Conv2d(*channels[name], 3, stride=STRIDES.get(name, 1),
+                                          padding=1))
+        self.glob = nn.Linear(*channels["glob"])
+        self.head = nn.Conv2d(*channels["head"], 1)
         with torch.no_grad():  # start as a mild global curve: gamma ~1.25, sigma ~0.4, eps 0.03
             self.head.weight.mul_(0.1)
             self.head.bias.copy_(torch.tensor([1.2, -0.6, -2.17]))

@@ -22,7 +22,7 @@ import numpy as np
 from .. import __version__
 from ..errors import HdrvoError
 from ..frames.atomic import atomic_write
-from .curve import COEFFICIENTS, LAYERS
+from .curve import LAYERS, layer_channels
 
 if TYPE_CHECKING:
     from .model import ToneNet
@@ -72,16 +72,13 @@ def _read(path: Path) -> tuple[dict[str, np.ndarray], dict]:
 def _shapes_fit(params: dict[str, np.ndarray]) -> bool:
     """Whether one network's parameters have the shapes :class:`ToneNet` gives them, for the
     width and view channels of its first layer."""
-    width, channels = params["conv1.weight"].shape[:2]
-    wide = 2 * width
-    inputs = {"conv1": channels, "conv2": width}
-    expected = {"glob.weight": (wide, wide), "glob.bias": (wide,),
-                "head.weight": (COEFFICIENTS, wide, 1, 1), "head.bias": (COEFFICIENTS,)}
-    for name in LAYERS[:-1]:
-        out = width if name == "conv1" else wide
-        expected[f"{name}.weight"] = (out, inputs.get(name, wide), 3, 3)
-        expected[f"{name}.bias"] = (out,)
-    return all(params[key].shape == shape for key, shape in expected.items())
+    width, view_channels = params["conv1.weight"].shape[:2]
+    for name, (cin, cout) in layer_channels(width, view_channels).items():
+        kernel = () if name == "glob" else (1, 1) if name == "head" else (3, 3)
+        if (params[f"{name}.weight"].shape != (cout, cin, *kernel)
+                or params[f"{name}.bias"].shape != (cout,)):
+            return False
+    return True
 
 
 def load_members(path: str | Path) -> tuple[list[dict[str, np.ndarray]], dict]:
