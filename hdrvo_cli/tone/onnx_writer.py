@@ -2,8 +2,8 @@
 package (protobuf written by hand, the ``onnx.proto`` fields a convolutional graph needs).
 
 It exists so that inference can hand tone-net to OpenCV's DNN module
-(``cv2.dnn.readNetFromONNX(buffer)``), which runs these tiny convolutions two to three times
-faster than NumPy im2col products, while the weights stay plain ``.npz`` arrays.
+(``cv2.dnn.readNetFromONNX(buffer)``), which runs these tiny convolutions about twice as
+fast as NumPy im2col products, while the weights stay plain ``.npz`` arrays.
 """
 
 from __future__ import annotations
