@@ -137,6 +137,23 @@ def test_resume_is_bit_identical(tiny_data, tmp_path):
     assert [row["epoch"] for row in log] == [1, 2, 3, 4]
 
 
+def test_bf16_training_lowers_the_loss_and_is_recorded(tiny_data, tmp_path):
+    options = StageOptions(epochs=4, precision="bf16", **FAST)
+    train(tiny_data, tmp_path / "bf16", "small-cnn", ["pretrain"], options=options,
+          show_progress=False)
+    log = json.loads((tmp_path / "bf16" / "pretrain" / "log.json").read_text())["epochs"]
+    assert log[-1]["train_loss"] < log[0]["train_loss"]
+    assert all(np.isfinite(row["val_log_rmse"]) for row in log)
+    _, card = load_network(tmp_path / "bf16" / "small-cnn.pt")
+    assert card["stages"][0]["precision"] == "bf16"
+    with pytest.raises(HdrvoError, match="precision"):  # resuming needs the same precision
+        train(tiny_data, tmp_path / "bf16", "small-cnn", ["pretrain"],
+              options=StageOptions(epochs=5, **FAST), resume=True, show_progress=False)
+    with pytest.raises(HdrvoError, match="unknown precision"):
+        train(tiny_data, tmp_path / "bad", "small-cnn", ["pretrain"],
+              options=StageOptions(epochs=1, precision="int8", **FAST), show_progress=False)
+
+
 def test_existing_run_needs_resume_or_overwrite(tiny_data, tmp_path):
     options = StageOptions(epochs=1, **FAST)
     train(tiny_data, tmp_path / "r", "small-cnn", ["pretrain"], options=options,

@@ -88,6 +88,9 @@ def _crop(text: str | None) -> tuple[int, int] | None:
               help="tone-net: train K networks, seeds --seed to --seed + K - 1 (in "
                    "OUT/seed-<s>/), and write their ensemble OUT/tone-net.npz (run time "
                    "averages their curves: less seed-to-seed variance, +0.7 ms per member).")
+@click.option("--precision", type=click.Choice(["fp32", "bf16"]), default="fp32",
+              show_default=True,
+              help="bf16: autocast the training forward pass (CPUs with AMX, GPUs).")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:N or auto.")
 @click.option("--threads", type=click.IntRange(1), help="torch CPU threads (default: torch's).")
@@ -99,7 +102,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
             noise_margin: float, feature_noise_weight: float | None,
-            feature_clip: float | None, teacher: Path | None, members: int, seed: int,
+            feature_clip: float | None, teacher: Path | None, members: int,
+            precision: str, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
     every image under DATA (well-exposed frames), captured anew under random lighting.
@@ -118,7 +122,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
                               noise_margin=noise_margin / 255,
                               feature_noise_weight=feature_noise_weight,
                               feature_clip=feature_clip,
-                              teacher=None if teacher is None else str(teacher), seed=seed)
+                              teacher=None if teacher is None else str(teacher), seed=seed,
+                              bf16=precision == "bf16")
         weights = train_tone_ensemble(data, out, options, members, init=init, resume=resume,
                                       overwrite=overwrite)
         click.echo(f"tone-net: {weights} ({steps} steps" +
@@ -135,7 +140,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
     options = StageOptions(epochs=_ints(epochs, "--epochs"), batch_size=batch_size, lr=lr or 1e-4,
                            steps_per_epoch=steps_per_epoch, val_fraction=val_fraction,
                            val_samples=val_samples, seed=seed, crop=_crop(crop),
-                           set_name=set_name, ssim_weight=ssim_weight, network=network)
+                           set_name=set_name, ssim_weight=ssim_weight, precision=precision,
+                           network=network)
     results = train(data, out, model, names, options=options, init=init, resume=resume,
                     overwrite=overwrite, device=device)
     for result in results:

@@ -48,7 +48,7 @@ from torch import nn
 
 from ..errors import HdrvoError
 from ..frames.atomic import atomic_path, atomic_write
-from ..nets.enhancer import resolve_device
+from ..nets.enhancer import autocast_context, resolve_device
 from ..progress import progress_bar, stderr_console
 from .dataset import SampleSet, manifest_path, read_manifest, select, split_scenes
 from .losses import LOG_EPSILON, invariance_loss, log_rmse, recurrent_loss
@@ -71,6 +71,8 @@ class StageOptions:
     for full-resolution recurrent pairs on a CPU. ``set_name``: manifest set (default: the
     model's, falling back to ``full`` for recurrent pairs). ``val_samples``: at most this many
     validation samples, evenly spread (None: all). ``ssim_weight``: weight of the SSIM term.
+    ``precision``: ``fp32``, or ``bf16`` autocast for the training forward pass (on a CPU with
+    AMX it about halves ft-cnn's step time); losses and validation stay fp32.
     """
 
     epochs: int | list[int] = 10
@@ -83,6 +85,7 @@ class StageOptions:
     crop: tuple[int, int] | None = None
     set_name: str | None = None
     ssim_weight: float = 1.0
+    precision: str = "fp32"
     network: dict = field(default_factory=dict)
 
 
@@ -192,18 +195,20 @@ def _epoch_order(n: int, count: int, seed: int, epoch: int) -> np.ndarray:
 
 def stage_loss(net: nn.Module, batch: dict[str, torch.Tensor], stage: str,
                ssim_weight: float) -> torch.Tensor:
-    """The stage's training loss for one batch (see :mod:`.losses`)."""
+    """The stage's training loss for one batch (see :mod:`.losses`), computed in fp32 also
+    when the network runs under autocast."""
     if stage == "pretrain":
         y, _ = net(batch["input"])
-        return log_rmse(y, batch["reference"])
+        return log_rmse(y.float(), batch["reference"])
     if stage == "invariance":
         # siamese: one forward over both illuminations, the same weights by construction
         y, _ = net(torch.cat([batch["y1"], batch["y2"]]))
-        y1, y2 = y.chunk(2)
+        y1, y2 = y.float().chunk(2)
         return invariance_loss(y1, y2, batch["reference"], ssim_weight)
     y0, state = net(batch["input0"])
     y1, _ = net(batch["input1"], state)
-    return recurrent_loss(y0, y1, batch["reference0"], batch["reference1"], ssim_weight)
+    return recurrent_loss(y0.float(), y1.float(), batch["reference0"], batch["reference1"],
+                          ssim_weight)
 
 
 def _distributed(device: torch.device) -> tuple[int, int, bool]:
@@ -227,6 +232,7 @@ class _Stage:
 
         self.folder, self.model_name, self.stage, self.opts = folder, model_name, stage, opts
         self.device, self.rank, self.world = device, rank, world
+        autocast_context(device, opts.precision)  # a bad precision fails before any work
         kind = STAGE_KIND[stage]
         records = read_manifest(data)
         set_name = opts.set_name or MODEL_SET[model_name]
@@ -274,7 +280,7 @@ class _Stage:
         return {"model": self.model_name, "stage": self.stage, "batch_size": o.batch_size,
                 "lr": o.lr, "seed": o.seed, "steps_per_epoch": self.steps_per_epoch,
                 "crop": list(o.crop) if o.crop else None, "set": self.set_name,
-                "ssim_weight": o.ssim_weight, "world_size": self.world,
+                "ssim_weight": o.ssim_weight, "precision": o.precision, "world_size": self.world,
                 "network": self.net.config}
 
     def save_checkpoint(self) -> None:
@@ -292,7 +298,8 @@ class _Stage:
         except Exception as exc:  # noqa: BLE001 - any unreadable file is a user error here
             raise HdrvoError(f"cannot read checkpoint {path}: {exc}") from None
         mine = self._settings()
-        differ = [k for k in mine if state["settings"].get(k) != mine[k]]
+        saved = {"precision": "fp32", **state["settings"]}  # checkpoints from before the option
+        differ = [k for k in mine if saved.get(k) != mine[k]]
         if differ:
             raise HdrvoError(f"{path} was made with other settings ({', '.join(differ)}); "
                              "use the same options or --overwrite")
@@ -319,7 +326,8 @@ class _Stage:
         for k in range(self.steps_per_epoch):
             batch = self._batch(order[k * o.batch_size:(k + 1) * o.batch_size], self.train_set,
                                 (o.seed, self.epoch))
-            loss = stage_loss(net, batch, self.stage, o.ssim_weight)
+            with autocast_context(self.device, o.precision):
+                loss = stage_loss(net, batch, self.stage, o.ssim_weight)
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             self.optimizer.step()
@@ -446,6 +454,7 @@ def train(data: Path, out: Path, model: str, stages: Sequence[str], *,
                    "data": str(manifest_path(data)), "epochs": stage.epoch,
                    "steps": stage.step, "batch_size": options.batch_size, "lr": options.lr,
                    "world_size": world, "crop": list(options.crop) if options.crop else None,
+                   "precision": options.precision,
                    "train_samples": len(stage.train_set), "seconds": round(stage.seconds, 1),
                    "init": stage.init_info, "device": str(torch_device),
                    "hardware": _hardware(torch_device), "threads": torch.get_num_threads()}
