@@ -28,7 +28,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from hdrvo_cli.errors import HdrvoError
-from hdrvo_cli.evaluate import evaluate
+from hdrvo_cli.evaluate import evaluate, method_labels
 from hdrvo_cli.frames.atomic import atomic_write, atomic_write_csv
 from hdrvo_cli.progress import log_to_stderr
 
@@ -244,7 +244,8 @@ def main() -> None:
         results = run(args.out, methods, groups, args)
     except HdrvoError as exc:
         sys.exit(f"vo_benchmark: error: {exc}")
-    markdown, csv_rows = tables(results, methods)
+    # columns by the labels evaluate gives cells (a weights file: its stem)
+    markdown, csv_rows = tables(results, list(method_labels(methods)))
     verdict = judge(results, args.judge) if args.judge else []
     header = (f"Measured {datetime.now(timezone.utc):%Y-%m-%d} on {platform.node()} "
               f"({os.cpu_count()} CPU cores, {platform.processor() or platform.machine()}), "
