@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "vo_draws.py"
+from benchmark_scripts import load_benchmark
 
 
 @pytest.fixture(scope="module")
 def draws():
-    spec = importlib.util.spec_from_file_location("vo_draws", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("vo_draws")
 
 
 def _run(tmp_path: Path, name: str, posed: list[int], status: str = "ok") -> dict:
