@@ -29,6 +29,7 @@ from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.evaluate import evaluate
 from hdrvo_cli.frames.atomic import atomic_write
 from hdrvo_cli.progress import log_to_stderr
+from hdrvo_cli.vo.ate import tracked_mask
 from hdrvo_cli.vo.orbslam3_child import read_times
 from hdrvo_cli.vo.trajectory import read_trajectory
 
@@ -43,14 +44,13 @@ def first_tracked_frame(run: dict) -> int | None:
     path = trial / run.get("message", "")
     if run.get("status") != "ok" or not path.is_file():
         return None
-    poses = read_trajectory(path)
-    if not len(poses.times):
-        return None
     times = read_times(trial.parent / "input" / "times.txt")
-    if poses.times[0] > 1e6:  # a trajectory in nanoseconds
-        times = times * 1e9
-    posed = {int(np.abs(times - t).argmin()) for t in poses.times}
-    return next((i for i in sorted(posed) if i + 1 in posed), min(posed))
+    # DSO (kfonly=0) and ORB-SLAM3 write a pose for every frame they track: no gaps bridged
+    posed = np.flatnonzero(tracked_mask(times, read_trajectory(path).times, max_gap=0.0))
+    if not len(posed):
+        return None
+    starts = posed[np.isin(posed + 1, posed)]
+    return int(starts[0] if len(starts) else posed[0])
 
 
 def draws(results: dict) -> dict[str, tuple[int | None, float]]:
