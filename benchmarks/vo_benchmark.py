@@ -129,6 +129,15 @@ def _cell_values(results: dict) -> dict[tuple[str, str, str], tuple[float | None
     return values
 
 
+def _trial_range(results: dict, system: str, sequence: str, method: str) -> str:
+    """The lowest and highest tracked % over a cell's trials, e.g. ``"0-95 %"`` ("" without
+    per-trial runs); a failed trial counts 0."""
+    cell = next(c for c in results[system]["cells"]
+                if c["sequence"] == sequence and c["method"] == method)
+    tracked = [run.get("tracked_percent") or 0.0 for run in cell["vo"].get("runs", [])]
+    return f"{min(tracked):.0f}-{max(tracked):.0f} %" if tracked else ""
+
+
 def _fmt(ate: float | None, tracked: float | None, best_ate: bool, best_tracked: bool) -> str:
     if tracked is None:
         return "n/a"
@@ -173,21 +182,25 @@ def judge(results: dict, models: str | dict[str, str]) -> list[str]:
         for seq in (s["name"] for s in data["sequences"]):
             mine_ate, mine_t = values[system, seq, model]
             others = [v for (s, q, m), v in values.items() if s == system and q == seq]
-            classical = [values[system, seq, m] for m in CLASSICAL
-                         if (system, seq, m) in values]
+            classical = {m: values[system, seq, m] for m in CLASSICAL
+                         if (system, seq, m) in values}
             best_any = max(t for _, t in others)
-            best_classical = max(t for _, t in classical)
+            best_name = max(classical, key=lambda m: classical[m][1])
+            best_classical = classical[best_name][1]
             problems = []
             if best_any >= 80 and mine_t < 80:
                 problems.append(f"tracks {mine_t:.0f} % < 80 % (best method {best_any:.0f} %)")
             if mine_t < best_classical - 5:
                 problems.append(f"{best_classical - mine_t:.0f} points below the best classical")
-            tracked_classical = [a for a, t in classical if a is not None and t >= 50]
+            tracked_classical = [a for a, t in classical.values() if a is not None and t >= 50]
             if tracked_classical:
                 ate_rows += 1
                 if mine_ate is not None and mine_t >= 50 and mine_ate <= min(tracked_classical):
                     ate_wins += 1
             verdict = "ok" if not problems else "; ".join(problems)
+            spread = {m: _trial_range(results, system, seq, m) for m in (model, best_name)}
+            if problems and all(spread.values()):  # is the miss within the run-to-run spread?
+                verdict += " (trials: " + ", ".join(f"{m} {r}" for m, r in spread.items()) + ")"
             report.append(f"{LABELS[system]:9s} {seq}: {model} {_fmt(mine_ate, mine_t, 0, 0)} "
                           f"-> {verdict}")
     report.append(f"ATE no worse than the best classical method on {ate_wins} of {ate_rows} "

@@ -53,3 +53,13 @@ def test_judge_takes_a_method_per_vo_system(bench):
     assert bench._judged("tone-net") == "tone-net"
     with pytest.raises(Exception, match="orbslam3"):
         bench._judged("dso=b")
+
+
+def test_judge_shows_the_trial_spread_of_a_miss(bench):
+    results = {"dso": _results({"seq": {"none": (4.0, 46.0), "tone-net": (None, 0.0)}})}
+    cells = results["dso"]["cells"]
+    cells[0]["vo"]["runs"] = [{"tracked_percent": 46.0}] * 3
+    cells[1]["vo"]["runs"] = [{"tracked_percent": t} for t in (0.0, 95.3, None)]
+    line = bench.judge(results, "tone-net")[0]
+    assert line.endswith("46 points below the best classical "
+                         "(trials: tone-net 0-95 %, none 46-46 %)")
