@@ -229,10 +229,11 @@ def main() -> None:
     parser.add_argument("--orb-vocabulary", default=str(
         REPO.parent / "shared" / "vo" / "ORBvoc_generic_k10L5.txt"))
     parser.add_argument("--orb-speed", type=float, default=0.5)
-    parser.add_argument("--dso-trials", type=int, default=5,
+    parser.add_argument("--dso-trials", type=int, default=9,
                         help="DSO runs per cell, median taken (DSO's threads make a hard row's "
                              "tracked %% vary from run to run)")
-    parser.add_argument("--orb-trials", type=int, default=3)
+    parser.add_argument("--orb-trials", type=int, default=5,
+                        help="ORB-SLAM3 runs per cell, median taken")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=300.0)
     parser.add_argument("--judge", type=_judged, metavar="METHOD|VO=METHOD,...",
