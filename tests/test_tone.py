@@ -32,9 +32,9 @@ from hdrvo_cli.tone.weights import FORMAT, load_members, load_weights, save_ense
 SHIPPED = models_dir() / "tone-net.npz"
 
 
-def _random_net(seed: int = 0, profiles: bool = False) -> ToneNet:
+def _random_net(seed: int = 0, profiles: bool = False, normalized: bool = False) -> ToneNet:
     torch.manual_seed(seed)
-    net = ToneNet(profiles=profiles)
+    net = ToneNet(profiles=profiles, normalized=normalized)
     with torch.no_grad():  # a non-trivial grid: spread the head's outputs
         net.head.weight.normal_(0, 0.3)
     return net
@@ -47,11 +47,13 @@ class _Echo(torch.nn.Module):
         return x, torch.zeros(x.shape[0], 3, 2, 2)
 
 
+@pytest.mark.parametrize("normalized", [False, True])
 @pytest.mark.parametrize("shape", [(192, 256), (480, 752), (180, 240)])
-def test_inference_matches_the_torch_model(shape):
-    net = _random_net()
-    image = np.random.default_rng(1).random(shape, dtype=np.float32)
-    view = low_view(image)
+def test_inference_matches_the_torch_model(shape, normalized):
+    net = _random_net(normalized=normalized)
+    image = np.random.default_rng(1).random(shape, dtype=np.float32) * 0.2  # gain ~2.3
+    view, gain = low_view(image, normalize=normalized)
+    assert (gain > 1.5) == normalized
     with torch.no_grad():
         grid = net.grid(torch.from_numpy(view)[None])[0].numpy()
         y_torch, _ = net(torch.from_numpy(image)[None, None])
@@ -59,7 +61,24 @@ def test_inference_matches_the_torch_model(shape):
     assert ours.shape == (3, LOW_H // 4, LOW_W // 4)
     np.testing.assert_allclose(ours, grid, atol=2e-5)
     if shape[0] % LOW_H == 0 and shape[1] % LOW_W == 0:  # torch's pooling == INTER_AREA here
-        np.testing.assert_allclose(apply_curve(image, ours), y_torch[0, 0].numpy(), atol=2e-5)
+        assert float(net.exposure(torch.from_numpy(image)[None, None])) == pytest.approx(gain)
+        np.testing.assert_allclose(apply_curve(image, ours, gain), y_torch[0, 0].numpy(),
+                                   atol=2e-5)
+
+
+def test_exposure_normalization_makes_the_output_exposure_invariant(tmp_path):
+    image = cv2.GaussianBlur(np.random.default_rng(7).random((96, 128), np.float32), (0, 0), 2)
+    image = 0.2 + 0.6 * (image - image.min()) / (image.max() - image.min())
+    plain = ToneEnhancer(_random_net(8).arrays())
+    path = save_weights(tmp_path / "n.npz", _random_net(8, normalized=True))
+    normalized = tone_enhancer(str(path))
+    assert normalized.normalized and not plain.normalized
+    changes = {}
+    for enhancer in (normalized, plain):
+        bright = enhancer(image)
+        enhancer.reset()
+        changes[enhancer.normalized] = np.abs(enhancer(image / 4) - bright).max()
+    assert changes[True] < 0.01 < 0.05 < changes[False]
 
 
 @pytest.mark.parametrize("profile", PROFILES)
@@ -135,7 +154,7 @@ def test_profile_noise_weight_goes_from_direct_to_feature():
 
 
 def test_curve_is_monotone_and_keeps_every_edge():
-    grid = ToneForward([_random_net(3).arrays()])(low_view(np.full((96, 128), 0.3, np.float32)))
+    grid = ToneForward([_random_net(3).arrays()])(low_view(np.full((96, 128), 0.3, np.float32))[0])
     ramp = np.tile(np.linspace(0, 1, 128, dtype=np.float32), (96, 1))
     out = apply_curve(ramp, grid)
     assert np.all(np.diff(out, axis=1) > 0)  # strictly increasing along every row
@@ -227,6 +246,9 @@ def test_ensemble_averages_its_members_grids(tmp_path):
     plain = save_weights(tmp_path / "plain.npz", _random_net())
     with pytest.raises(HdrvoError, match="same inputs"):
         save_ensemble(tmp_path / "mixed.npz", [paths[0], plain])
+    scaled = save_weights(tmp_path / "scaled.npz", _random_net(4, normalized=True))
+    with pytest.raises(HdrvoError, match="exposure normalization"):
+        save_ensemble(tmp_path / "mixed.npz", [plain, scaled])
     with pytest.raises(HdrvoError, match="two members"):
         save_ensemble(tmp_path / "one.npz", paths[:1])
     arrays = dict(np.load(path))
@@ -249,7 +271,7 @@ def test_streaming_state_is_a_moving_average_that_resets():
     dark = np.full((96, 128), 0.05, np.float32)
     bright = np.full((96, 128), 0.6, np.float32)
     forward = ToneForward(enhancer.members)
-    fresh_dark, fresh_bright = forward(low_view(dark)), forward(low_view(bright))
+    fresh_dark, fresh_bright = forward(low_view(dark)[0]), forward(low_view(bright)[0])
     np.testing.assert_allclose(enhancer.grid(dark), fresh_dark)
     np.testing.assert_allclose(enhancer.grid(bright), (fresh_dark + fresh_bright) / 2, atol=1e-6)
     for _ in range(30):
@@ -333,6 +355,15 @@ def test_train_command_trains_tone_net(tmp_path, clean_images):
     assert card["options"]["noise_weight"] == 0.5
     assert card["options"]["noise_margin"] == pytest.approx(0.01)
     assert card["init"]["card"]["options"]["noise_weight"] == ToneOptions.noise_weight
+    assert not tone_enhancer(str(tuned / "tone-net.npz")).normalized
+    result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "scaled"), "--steps", "1",
+                                       "--batch-size", "2", "--normalize-exposure"])
+    assert result.exit_code == 0, result.output
+    assert tone_enhancer(str(tmp_path / "scaled" / "tone-net.npz")).normalized
+    result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "mixed"), "--steps", "1",
+                                       "--batch-size", "2", "--normalize-exposure", "--init",
+                                       str(out / "tone-net.npz")])
+    assert result.exit_code == 2 and "--normalize-exposure must match" in result.output
     result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "one"), "--steps", "1",
                                        "--batch-size", "1"])
     assert result.exit_code == 2 and "--batch-size >= 2" in result.output

@@ -84,6 +84,10 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--teacher", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="tone-net: distil these tone-net weights (e.g. an ensemble): each "
                    "capture's target is the teacher's output instead of the CLAHE target.")
+@click.option("--normalize-exposure", is_flag=True,
+              help="tone-net: scale each frame to a fixed log-average brightness before the "
+                   "network sees it and the curves apply (every exposure of a scene looks "
+                   "alike to the network; the weights record it).")
 @click.option("--members", default=1, show_default=True, type=click.IntRange(1), metavar="K",
               help="tone-net: train K networks, seeds --seed to --seed + K - 1 (in "
                    "OUT/seed-<s>/), and write their ensemble OUT/tone-net.npz (run time "
@@ -102,7 +106,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
             noise_margin: float, feature_noise_weight: float | None,
-            feature_clip: float | None, teacher: Path | None, members: int,
+            feature_clip: float | None, teacher: Path | None, normalize_exposure: bool,
+            members: int,
             precision: str, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
@@ -122,6 +127,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
                               noise_margin=noise_margin / 255,
                               feature_noise_weight=feature_noise_weight,
                               feature_clip=feature_clip,
+                              normalize_exposure=normalize_exposure,
                               teacher=None if teacher is None else str(teacher), seed=seed,
                               bf16=precision == "bf16")
         weights = train_tone_ensemble(data, out, options, members, init=init, resume=resume,

@@ -16,6 +16,11 @@ level, ``gamma`` as the local contrast and ``eps`` bounding the slope at black (
 noise is, a larger ``eps`` lifts shadows without amplifying their noise). The curve is
 monotone in ``x`` and smooth in space, so the output keeps every edge and corner of the
 input (it cannot blur), lifts dark regions and compresses bright ones without hard clipping.
+
+A network trained with exposure normalization first scales the frame by one global gain
+(:func:`exposure_gain`: its view's log-average brightness to ``KEY``); the view and the curve
+then see the scaled frame, so two exposures of a scene differ to the network only by their
+noise and clipping.
 """
 
 from __future__ import annotations
@@ -33,6 +38,11 @@ GAMMA_MIN, GAMMA_MAX = 0.3, 3.0
 EPS_MIN, EPS_MAX = 0.005, 0.25  # range of the shadow offset eps
 COEFFICIENTS = 3  # beta, gamma, eps
 VIEW_CHANNELS = 3  # frame, its log, log noise (a fourth, the noise tolerance, with profiles)
+# exposure normalization (networks trained with it): the frame is first scaled so that its
+# view's log-average brightness is KEY, by a gain clamped to GAIN_MIN..GAIN_MAX
+KEY = 0.25
+KEY_DELTA = 1.0 / 255  # offset inside the log-average (black pixels)
+GAIN_MIN, GAIN_MAX = 0.25, 32.0
 LAYERS = ("conv1", "conv2", "conv3", "conv4", "conv5", "head")  # 3x3 convs, then 1x1 head
 STRIDES = {"conv2": 2, "conv3": 2}
 
@@ -54,13 +64,25 @@ def noise_map(image: np.ndarray) -> np.ndarray:
     return cv2.resize(response, (LOW_W, LOW_H), interpolation=cv2.INTER_AREA) * NOISE_SCALE
 
 
-def low_view(image: np.ndarray) -> np.ndarray:
-    """``(H, W)`` float32 [0, 1] -> ``(3, LOW_H, LOW_W)`` float32: the area-downsampled frame,
-    its ``log(x + VIEW_EPS)`` and ``log(noise + NOISE_FLOOR)``."""
+def exposure_gain(small: np.ndarray) -> float:
+    """The exposure-normalizing gain for a frame whose area-downsampled view is ``small``
+    (float32 [0, 1]): ``KEY`` over its log-average brightness, clamped to
+    ``[GAIN_MIN, GAIN_MAX]``."""
+    level = float(np.exp(np.log(small + KEY_DELTA).mean()))
+    return float(np.clip(KEY / level, GAIN_MIN, GAIN_MAX))
+
+
+def low_view(image: np.ndarray, normalize: bool = False) -> tuple[np.ndarray, float]:
+    """``(H, W)`` float32 [0, 1] -> ``(view, gain)``: the ``(3, LOW_H, LOW_W)`` float32 view
+    (the area-downsampled frame, its ``log(x + VIEW_EPS)`` and ``log(noise + NOISE_FLOOR)``)
+    of the frame scaled by ``gain`` (:func:`exposure_gain` with ``normalize``, else 1)."""
     small = cv2.resize(image, (LOW_W, LOW_H), interpolation=cv2.INTER_AREA)
     noise = noise_map(image)
-    return np.stack([small, np.log(small + VIEW_EPS), np.log(noise + NOISE_FLOOR)]
-                    ).astype(np.float32)
+    gain = exposure_gain(small) if normalize else 1.0
+    if gain != 1.0:
+        small, noise = small * gain, noise * gain
+    view = np.stack([small, np.log(small + VIEW_EPS), np.log(noise + NOISE_FLOOR)])
+    return view.astype(np.float32), gain
 
 
 def bound_coefficients(raw: np.ndarray) -> np.ndarray:
@@ -73,14 +95,15 @@ def bound_coefficients(raw: np.ndarray) -> np.ndarray:
     return grid
 
 
-def apply_curve(image: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """Apply a ``(3, h, w)`` coefficient grid to an ``(H, W)`` float32 [0, 1] frame -> ``(H, W)``
-    float32 in (0, 1). The grid is upsampled bilinearly (half-pixel centres, like torch's
-    ``interpolate(align_corners=False)``); every step is one OpenCV call."""
+def apply_curve(image: np.ndarray, grid: np.ndarray, gain: float = 1.0) -> np.ndarray:
+    """Apply a ``(3, h, w)`` coefficient grid to an ``(H, W)`` float32 [0, 1] frame scaled by
+    ``gain`` -> ``(H, W)`` float32 in (0, 1). The grid is upsampled bilinearly (half-pixel
+    centres, like torch's ``interpolate(align_corners=False)``); every step is one OpenCV
+    call."""
     height, width = image.shape
     beta, gamma, eps = (cv2.resize(g, (width, height), interpolation=cv2.INTER_LINEAR)
                         for g in grid)
-    z = cv2.multiply(gamma, cv2.log(cv2.add(image, eps)))
+    z = cv2.multiply(gamma, cv2.log(cv2.scaleAdd(image, gain, eps)))
     cv2.add(z, beta, dst=z)
     cv2.exp(cv2.multiply(z, -1.0), dst=z)
     cv2.add(z, 1.0, dst=z)

@@ -14,7 +14,7 @@ from ..errors import HdrvoError
 from ..modelfiles import VARIANTS, models_dir, shipped_weights
 from .curve import LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
 from .forward import ToneForward
-from .weights import load_members
+from .weights import exposure_normalized, load_members
 
 NAME = "tone-net"
 SMOOTHING = 0.5  # share of a new frame's coefficients in the running grid
@@ -35,6 +35,8 @@ class ToneEnhancer(Enhancer):
     grids are averaged. ``profile`` (a :data:`PROFILES` key; default ``balanced``) applies to
     networks trained with profiles: ``direct`` passes on the least noise (DSO), ``feature``
     the most local contrast (ORB-SLAM). A network without profiles accepts only the default.
+    A network trained with exposure normalization (its card says so) sees, and curves, each
+    frame scaled to a fixed log-average brightness (:func:`curve.exposure_gain`).
     """
 
     name = NAME
@@ -64,33 +66,41 @@ class ToneEnhancer(Enhancer):
         if self.profile != DEFAULT_PROFILE:  # as the registry names it, for reports and logs
             self.name = f"{NAME}-{self.profile}"
         self.card, self.smoothing = card or {}, smoothing
+        self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
         self._forward = ToneForward(self.members)
         self._grid: np.ndarray | None = None
 
-    def view(self, image: np.ndarray) -> np.ndarray:
-        """The network's input for ``image``: :func:`low_view` plus, with profiles, the
-        profile's tolerance as a constant channel."""
-        view = low_view(image)
-        return view if self._tolerance is None else np.concatenate([view, self._tolerance])
+    def view(self, image: np.ndarray) -> tuple[np.ndarray, float]:
+        """The network's input for ``image`` and the exposure gain applied to it
+        (:func:`low_view`, normalizing where the network was trained so), plus, with
+        profiles, the profile's tolerance as a constant channel."""
+        view, gain = low_view(image, self.normalized)
+        if self._tolerance is not None:
+            view = np.concatenate([view, self._tolerance])
+        return view, gain
 
     def reset(self) -> None:
         self._grid = None
 
-    def grid(self, image: np.ndarray) -> np.ndarray:
-        """Advance the state with ``image`` and return the grid applied to it."""
-        fresh = self._forward(self.view(image))
+    def _advance(self, view: np.ndarray) -> np.ndarray:
+        fresh = self._forward(view)
         if self._grid is None:
             self._grid = fresh
         else:
             self._grid += self.smoothing * (fresh - self._grid)
         return self._grid
 
+    def grid(self, image: np.ndarray) -> np.ndarray:
+        """Advance the state with ``image`` and return the grid applied to it."""
+        return self._advance(self.view(image)[0])
+
     def __call__(self, image: np.ndarray) -> np.ndarray:
         if image.ndim != 2:
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
-        return apply_curve(image, self.grid(image))
+        view, gain = self.view(image)
+        return apply_curve(image, self._advance(view), gain)
 
 
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,

@@ -12,8 +12,12 @@ from torch import nn
 from .curve import (
     EPS_MAX,
     EPS_MIN,
+    GAIN_MAX,
+    GAIN_MIN,
     GAMMA_MAX,
     GAMMA_MIN,
+    KEY,
+    KEY_DELTA,
     LAYERS,
     LOW_H,
     LOW_W,
@@ -45,12 +49,15 @@ class ToneNet(nn.Module):
     parameters at the default 16 (34,131 with profiles). ``profiles``: the network also sees
     a noise tolerance ``tolerance`` ``(B,)`` in [0, 1] (0: as little noise as possible, for
     direct VO; 1: more contrast at the price of noise, for feature VO) as a constant fourth
-    view channel.
+    view channel. ``normalized``: the frame is first scaled by its exposure gain
+    (:meth:`exposure`, as :func:`curve.exposure_gain`), so the curves see every exposure of a
+    noise-free scene alike; the curve applies to the scaled frame.
     """
 
-    def __init__(self, width: int = 16, profiles: bool = False) -> None:
+    def __init__(self, width: int = 16, profiles: bool = False, normalized: bool = False
+                 ) -> None:
         super().__init__()
-        self.config = {"width": width, "profiles": profiles}
+        self.config = {"width": width, "profiles": profiles, "normalized": normalized}
         channels = layer_channels(width, VIEW_CHANNELS + profiles)
         for name in LAYERS[:-1]:
             setattr(self, name, nn.Conv2d(*channels[name], 3, stride=STRIDES.get(name, 1),
@@ -61,9 +68,19 @@ class ToneNet(nn.Module):
             self.head.weight.mul_(0.1)
             self.head.bias.copy_(torch.tensor([1.2, -0.6, -2.17]))
 
+    def exposure(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, 1, H, W)`` frames -> ``(B, 1, 1, 1)`` gains: ``KEY`` over the view's
+        log-average brightness, clamped (all 1 for a network without normalization)."""
+        if not self.config["normalized"]:
+            return torch.ones(x.shape[0], 1, 1, 1, dtype=x.dtype)
+        low = F.adaptive_avg_pool2d(x.detach(), (LOW_H, LOW_W))
+        level = torch.log(low + KEY_DELTA).mean(dim=(1, 2, 3), keepdim=True).exp()
+        return (KEY / level).clamp(GAIN_MIN, GAIN_MAX)
+
     def view(self, x: torch.Tensor, tolerance: torch.Tensor | None = None) -> torch.Tensor:
-        """``(B, 1, H, W)`` frames -> ``(B, 3, LOW_H, LOW_W)`` view, as :func:`curve.low_view`
-        (equal where ``H, W`` are multiples of ``LOW_H, LOW_W``), plus the ``(B,)``
+        """``(B, 1, H, W)`` frames (already scaled by :meth:`exposure`) -> ``(B, 3, LOW_H,
+        LOW_W)`` view, as :func:`curve.low_view` (equal where ``H, W`` are multiples of
+        ``LOW_H, LOW_W``), plus the ``(B,)``
         ``tolerance`` as a constant fourth channel where the network has profiles."""
         low = F.adaptive_avg_pool2d(x, (LOW_H, LOW_W))
         kernel = torch.from_numpy(NOISE_KERNEL)[None, None].to(x.dtype)
@@ -94,6 +111,7 @@ class ToneNet(nn.Module):
 
     def forward(self, x: torch.Tensor, tolerance: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        x = x * self.exposure(x)
         grid = self.grid(self.view(x, tolerance))
         return apply_grid(x, grid), grid
 
@@ -108,10 +126,13 @@ class ToneEnsemble(nn.Module):
 
     def __init__(self, members: list[ToneNet]) -> None:
         super().__init__()
+        if len({member.config["normalized"] for member in members}) > 1:
+            raise ValueError("ensemble members differ in exposure normalization")
         self.members = nn.ModuleList(members)
 
     def forward(self, x: torch.Tensor, tolerance: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        x = x * self.members[0].exposure(x)
         view = self.members[0].view(x, tolerance)
         grid = torch.stack([member.grid(view) for member in self.members]).mean(0)
         return apply_grid(x, grid), grid

@@ -51,7 +51,13 @@ from ..progress import progress_bar
 from .curve import VIEW_CHANNELS
 from .data import TARGET_CLIP, collect_images, training_batch
 from .model import ToneEnsemble, ToneNet
-from .weights import load_members, load_weights, save_ensemble, save_weights
+from .weights import (
+    exposure_normalized,
+    load_members,
+    load_weights,
+    save_ensemble,
+    save_weights,
+)
 
 log = logging.getLogger("hdrvo")
 GRAD_SCALES = (1, 2, 4)
@@ -71,6 +77,7 @@ class ToneOptions:
     noise_margin: float = 0.0  # [0, 1]: per-pixel noise differences below this are free
     feature_noise_weight: float | None = None  # the noise weight at tolerance 1 (profiles)
     feature_clip: float | None = None  # the target's CLAHE clip limit at tolerance 1
+    normalize_exposure: bool = False  # scale each frame to a fixed log-average first
     teacher: str | None = None  # tone-net weights (an ensemble) whose outputs are the targets
     smooth_weight: float = 0.05
     seed: int = 0
@@ -143,7 +150,8 @@ def _tolerance(options: ToneOptions, pairs: int, gen: torch.Generator) -> torch.
 def load_teacher(path: str | Path, profiles: bool) -> ToneEnsemble:
     """The tone-net (one network or an ensemble) at ``path`` in torch, frozen, for
     distillation; its inputs must match the student's (``profiles``)."""
-    members, _ = load_members(path)
+    members, card = load_members(path)
+    normalized = exposure_normalized(card)
     nets = []
     for params in members:
         width, channels = params["conv1.weight"].shape[:2]
@@ -151,7 +159,7 @@ def load_teacher(path: str | Path, profiles: bool) -> ToneEnsemble:
             raise HdrvoError(f"--teacher {path}: its networks "
                              f"{'have' if channels > VIEW_CHANNELS else 'lack'} profiles, the "
                              "student's must match (--feature-noise-weight)")
-        net = ToneNet(int(width), profiles=profiles)
+        net = ToneNet(int(width), profiles=profiles, normalized=normalized)
         net.load_state_dict({k: torch.from_numpy(v) for k, v in params.items()})
         nets.append(net)
     return ToneEnsemble(nets).eval().requires_grad_(False)
@@ -208,11 +216,15 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     val_targets = _teach(teacher, val_inputs, val_targets, val_tolerance)
     clips = _clips(options)
     torch.manual_seed(options.seed)
-    net = ToneNet(options.width, profiles=profiles)
+    net = ToneNet(options.width, profiles=profiles, normalized=options.normalize_exposure)
     card: dict = {"training_data": str(data), "images": len(images),
                   "options": dataclasses.asdict(options)}
     if init is not None:
         params, init_card = load_weights(init)
+        if exposure_normalized(init_card) != options.normalize_exposure:
+            raise HdrvoError(f"--init {init}: trained "
+                             f"{'with' if exposure_normalized(init_card) else 'without'} "
+                             "exposure normalization; --normalize-exposure must match")
         try:
             net.load_state_dict({k: torch.from_numpy(v) for k, v in params.items()})
         except RuntimeError as exc:

@@ -99,6 +99,13 @@ def load_members(path: str | Path) -> tuple[list[dict[str, np.ndarray]], dict]:
     return members, card
 
 
+def exposure_normalized(card: dict) -> bool:
+    """Whether the network(s) of a weights file with this ``card`` were trained with exposure
+    normalization (every member alike; :func:`save_ensemble` checks)."""
+    cards = card.get("members", [card])
+    return bool(cards[0].get("config", {}).get("normalized", False))
+
+
 def load_weights(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     """``(params, card)`` of a single tone-net (not an ensemble), e.g. to fine-tune it."""
     members, card = load_members(path)
@@ -117,6 +124,9 @@ def save_ensemble(path: str | Path, members: Sequence[str | Path]) -> Path:
     if len({params["conv1.weight"].shape for params, _ in loaded}) > 1:
         raise HdrvoError("ensemble members must take the same inputs (all with profiles, "
                          "or none)")
+    if len({exposure_normalized(member_card) for _, member_card in loaded}) > 1:
+        raise HdrvoError("ensemble members must all be trained with exposure normalization, "
+                         "or none")
     first = loaded[0][1]
     card = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "hdrvo_version": __version__, "format": FORMAT,
