@@ -77,11 +77,15 @@ class ToneNet(nn.Module):
         level = torch.log(low + KEY_DELTA).mean(dim=(1, 2, 3), keepdim=True).exp()
         return (KEY / level).clamp(GAIN_MIN, GAIN_MAX)
 
+    def scaled(self, x: torch.Tensor) -> torch.Tensor:
+        """``x`` times its :meth:`exposure` gain (``x`` itself without normalization)."""
+        return x * self.exposure(x) if self.config["normalized"] else x
+
     def view(self, x: torch.Tensor, tolerance: torch.Tensor | None = None) -> torch.Tensor:
         """``(B, 1, H, W)`` frames (already scaled by :meth:`exposure`) -> ``(B, 3, LOW_H,
         LOW_W)`` view, as :func:`curve.low_view` (equal where ``H, W`` are multiples of
-        ``LOW_H, LOW_W``), plus the ``(B,)``
-        ``tolerance`` as a constant fourth channel where the network has profiles."""
+        ``LOW_H, LOW_W``), plus the ``(B,)`` ``tolerance`` as a constant fourth channel where
+        the network has profiles."""
         low = F.adaptive_avg_pool2d(x, (LOW_H, LOW_W))
         kernel = torch.from_numpy(NOISE_KERNEL)[None, None].to(x.dtype)
         response = F.conv2d(F.pad(x, (1, 1, 1, 1), mode="reflect"), kernel).abs()
@@ -111,7 +115,7 @@ class ToneNet(nn.Module):
 
     def forward(self, x: torch.Tensor, tolerance: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
-        x = x * self.exposure(x)
+        x = self.scaled(x)
         grid = self.grid(self.view(x, tolerance))
         return apply_grid(x, grid), grid
 
@@ -132,7 +136,7 @@ class ToneEnsemble(nn.Module):
 
     def forward(self, x: torch.Tensor, tolerance: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, torch.Tensor]:
-        x = x * self.members[0].exposure(x)
+        x = self.members[0].scaled(x)
         view = self.members[0].view(x, tolerance)
         grid = torch.stack([member.grid(view) for member in self.members]).mean(0)
         return apply_grid(x, grid), grid
