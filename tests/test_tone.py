@@ -32,9 +32,10 @@ from hdrvo_cli.tone.weights import FORMAT, load_members, load_weights, save_ense
 SHIPPED = models_dir() / "tone-net.npz"
 
 
-def _random_net(seed: int = 0, profiles: bool = False, normalized: bool = False) -> ToneNet:
+def _random_net(seed: int = 0, profiles: bool = False, normalized: bool = False,
+                padding: str = "zeros") -> ToneNet:
     torch.manual_seed(seed)
-    net = ToneNet(profiles=profiles, normalized=normalized)
+    net = ToneNet(profiles=profiles, normalized=normalized, padding=padding)
     with torch.no_grad():  # a non-trivial grid: spread the head's outputs
         net.head.weight.normal_(0, 0.3)
     return net
@@ -47,23 +48,37 @@ class _Echo(torch.nn.Module):
         return x, torch.zeros(x.shape[0], 3, 2, 2)
 
 
+@pytest.mark.parametrize("padding", ["zeros", "reflect"])
 @pytest.mark.parametrize("normalized", [False, True])
 @pytest.mark.parametrize("shape", [(192, 256), (480, 752), (180, 240)])
-def test_inference_matches_the_torch_model(shape, normalized):
-    net = _random_net(normalized=normalized)
+def test_inference_matches_the_torch_model(shape, normalized, padding):
+    net = _random_net(normalized=normalized, padding=padding)
     image = np.random.default_rng(1).random(shape, dtype=np.float32) * 0.2  # gain ~2.3
     view, gain = low_view(image, normalize=normalized)
     assert (gain > 1.5) == normalized
     with torch.no_grad():
         grid = net.grid(torch.from_numpy(view)[None])[0].numpy()
         y_torch, _ = net(torch.from_numpy(image)[None, None])
-    ours = ToneForward([net.arrays()])(view)
+    ours = ToneForward([net.arrays()], [padding])(view)
     assert ours.shape == (3, LOW_H // 4, LOW_W // 4)
     np.testing.assert_allclose(ours, grid, atol=2e-5)
     if shape[0] % LOW_H == 0 and shape[1] % LOW_W == 0:  # torch's pooling == INTER_AREA here
         assert float(net.exposure(torch.from_numpy(image)[None, None])) == pytest.approx(gain)
         np.testing.assert_allclose(apply_curve(image, ours, gain), y_torch[0, 0].numpy(),
                                    atol=2e-5)
+
+
+def test_reflect_padding_gives_a_uniform_frame_one_curve_everywhere(tmp_path):
+    flat = np.full((120, 160), 0.3, np.float32)
+    spreads = {}
+    for padding in ("zeros", "reflect"):
+        path = save_weights(tmp_path / f"{padding}.npz", _random_net(3, padding=padding))
+        enhancer = tone_enhancer(str(path))  # the padding comes from the card
+        out = enhancer(flat)
+        spreads[padding] = float(out.max() - out.min())
+    assert spreads["reflect"] < 1e-6 < 0.005 < spreads["zeros"]
+    with pytest.raises(ValueError, match="padding"):
+        ToneNet(padding="replicate")
 
 
 def test_exposure_normalization_makes_the_output_exposure_invariant(tmp_path):
@@ -99,8 +114,9 @@ def test_inference_matches_the_torch_model_with_profiles(profile):
 def test_the_onnx_graph_is_valid_onnx_and_runs_the_ensemble_in_onnxruntime():
     onnx = pytest.importorskip("onnx", reason="onnx not installed (pip install '.[test]')")
     ort = pytest.importorskip("onnxruntime", reason="onnxruntime not installed")
-    nets = [_random_net(seed, profiles=True) for seed in (5, 6)]
-    data = ensemble_onnx([net.arrays() for net in nets])
+    nets = [_random_net(seed, profiles=True, padding=padding)
+            for seed, padding in ((5, "zeros"), (6, "reflect"))]
+    data = ensemble_onnx([net.arrays() for net in nets], ["zeros", "reflect"])
     onnx.checker.check_model(onnx.load_from_string(data), full_check=True)
     image = np.random.default_rng(4).random((192, 256), dtype=np.float32)
     tolerance = torch.tensor([0.25])
@@ -356,6 +372,13 @@ def test_train_command_trains_tone_net(tmp_path, clean_images):
     assert card["options"]["noise_margin"] == pytest.approx(0.01)
     assert card["init"]["card"]["options"]["noise_weight"] == ToneOptions.noise_weight
     assert not tone_enhancer(str(tuned / "tone-net.npz")).normalized
+    assert card["config"]["padding"] == "zeros"
+    result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "reflect"), "--steps", "1",
+                                       "--batch-size", "2", "--padding", "reflect", "--init",
+                                       str(out / "tone-net.npz")])  # a new padding fine-tunes
+    assert result.exit_code == 0, result.output
+    assert load_weights(tmp_path / "reflect" / "tone-net.npz")[1]["config"]["padding"] == \
+        "reflect"
     result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "scaled"), "--steps", "1",
                                        "--batch-size", "2", "--normalize-exposure"])
     assert result.exit_code == 0, result.output

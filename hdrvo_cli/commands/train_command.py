@@ -88,6 +88,10 @@ def _crop(text: str | None) -> tuple[int, int] | None:
               help="tone-net: scale each frame to a fixed log-average brightness before the "
                    "network sees it and the curves apply (every exposure of a scene looks "
                    "alike to the network; the weights record it).")
+@click.option("--padding", type=click.Choice(["zeros", "reflect"]), default="zeros",
+              show_default=True,
+              help="tone-net: how the convolutions pad the view's edge; reflect gives a "
+                   "uniform frame one curve everywhere (no image-fixed border pattern).")
 @click.option("--members", default=1, show_default=True, type=click.IntRange(1), metavar="K",
               help="tone-net: train K networks, seeds --seed to --seed + K - 1 (in "
                    "OUT/seed-<s>/), and write their ensemble OUT/tone-net.npz (run time "
@@ -107,7 +111,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
             noise_margin: float, feature_noise_weight: float | None,
             feature_clip: float | None, teacher: Path | None, normalize_exposure: bool,
-            members: int,
+            padding: str, members: int,
             precision: str, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
@@ -127,7 +131,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
                               noise_margin=noise_margin / 255,
                               feature_noise_weight=feature_noise_weight,
                               feature_clip=feature_clip,
-                              normalize_exposure=normalize_exposure,
+                              normalize_exposure=normalize_exposure, padding=padding,
                               teacher=None if teacher is None else str(teacher), seed=seed,
                               bf16=precision == "bf16")
         weights = train_tone_ensemble(data, out, options, members, init=init, resume=resume,

@@ -14,7 +14,7 @@ from ..errors import HdrvoError
 from ..modelfiles import VARIANTS, models_dir, shipped_weights
 from .curve import LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
 from .forward import ToneForward
-from .weights import exposure_normalized, load_members
+from .weights import exposure_normalized, load_members, paddings
 
 NAME = "tone-net"
 SMOOTHING = 0.5  # share of a new frame's coefficients in the running grid
@@ -69,7 +69,11 @@ class ToneEnhancer(Enhancer):
         self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
-        self._forward = ToneForward(self.members)
+        pads = paddings(self.card)
+        if len(pads) not in (1, len(self.members)):
+            raise HdrvoError(f"tone-net card describes {len(pads)} networks, the weights hold "
+                             f"{len(self.members)}")
+        self._forward = ToneForward(self.members, pads * (len(self.members) // len(pads)))
         self._grid: np.ndarray | None = None
 
     def view(self, image: np.ndarray) -> tuple[np.ndarray, float]:

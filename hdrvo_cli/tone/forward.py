@@ -21,14 +21,23 @@ from .onnx_writer import Node, model_bytes
 GRID_H, GRID_W = LOW_H // 4, LOW_W // 4
 
 
-def _member(i: int, params: dict[str, np.ndarray], nodes: list[Node],
+def _member(i: int, params: dict[str, np.ndarray], padding: str, nodes: list[Node],
             initializers: dict[str, np.ndarray]) -> str:
-    """Append member ``i``'s branch from ``view``; return the name of its raw head output."""
+    """Append member ``i``'s branch from ``view`` (its 3x3 convolutions padded as
+    ``padding``, a :data:`curve.PADDINGS` mode); return the name of its raw head output."""
     def conv(name: str, source: str, weight: np.ndarray, bias: np.ndarray, **attrs) -> str:
         initializers[f"m{i}.{name}.w"], initializers[f"m{i}.{name}.b"] = weight, bias
         nodes.append(Node("Conv", [source, f"m{i}.{name}.w", f"m{i}.{name}.b"],
                           [f"m{i}.{name}"], {"kernel_shape": [weight.shape[-1]] * 2, **attrs}))
         return f"m{i}.{name}"
+
+    def conv3(name: str, source: str, stride: int = 1) -> str:
+        weight, bias = params[f"{name}.weight"], params[f"{name}.bias"]
+        if padding == "zeros":
+            return conv(name, source, weight, bias, pads=[1, 1, 1, 1], strides=[stride] * 2)
+        initializers["pads"] = np.array([0, 0, 1, 1, 0, 0, 1, 1], np.int64)
+        nodes.append(Node("Pad", [source, "pads"], [f"m{i}.{name}.pad"], {"mode": padding}))
+        return conv(name, f"m{i}.{name}.pad", weight, bias, strides=[stride] * 2)
 
     def relu(source: str) -> str:
         nodes.append(Node("Relu", [source], [f"{source}.relu"]))
@@ -36,9 +45,7 @@ def _member(i: int, params: dict[str, np.ndarray], nodes: list[Node],
 
     h = "view"
     for name in LAYERS[:4]:
-        stride = STRIDES.get(name, 1)
-        h = relu(conv(name, h, params[f"{name}.weight"], params[f"{name}.bias"],
-                      pads=[1, 1, 1, 1], strides=[stride, stride]))
+        h = relu(conv3(name, h, STRIDES.get(name, 1)))
     # global context: a linear map of the mean feature, added to conv5 everywhere
     nodes.append(Node("GlobalAveragePool", [h], [f"m{i}.mean"]))
     context = conv("glob", f"m{i}.mean", params["glob.weight"][:, :, None, None],
@@ -46,19 +53,23 @@ def _member(i: int, params: dict[str, np.ndarray], nodes: list[Node],
     width = params["conv5.weight"].shape[0]
     initializers[f"m{i}.shape"] = np.array([1, width, GRID_H, GRID_W], np.int64)
     nodes.append(Node("Expand", [context, f"m{i}.shape"], [f"m{i}.context"]))
-    local = conv("conv5", h, params["conv5.weight"], params["conv5.bias"], pads=[1, 1, 1, 1])
+    local = conv3("conv5", h)
     nodes.append(Node("Add", [local, f"m{i}.context"], [f"m{i}.sum"]))
     head = params["head.weight"].reshape(COEFFICIENTS, -1, 1, 1)
     return conv("head", relu(f"m{i}.sum"), head, params["head.bias"])
 
 
-def ensemble_onnx(members: Sequence[dict[str, np.ndarray]]) -> bytes:
+def ensemble_onnx(members: Sequence[dict[str, np.ndarray]],
+                  paddings: Sequence[str] | None = None) -> bytes:
     """The ONNX model of ``members`` (parameter dicts as written by
-    :func:`hdrvo_cli.tone.weights.save_weights`): input ``view`` ``(1, C, LOW_H, LOW_W)``,
-    output ``raw`` ``(1, K * 3, LOW_H / 4, LOW_W / 4)``, each member's unbounded head."""
+    :func:`hdrvo_cli.tone.weights.save_weights`) with their convolutions' ``paddings`` (one
+    per member; default all ``zeros``): input ``view`` ``(1, C, LOW_H, LOW_W)``, output
+    ``raw`` ``(1, K * 3, LOW_H / 4, LOW_W / 4)``, each member's unbounded head."""
     nodes: list[Node] = []
     initializers: dict[str, np.ndarray] = {}
-    heads = [_member(i, params, nodes, initializers) for i, params in enumerate(members)]
+    paddings = paddings or ["zeros"] * len(members)
+    heads = [_member(i, params, padding, nodes, initializers)
+             for i, (params, padding) in enumerate(zip(members, paddings, strict=True))]
     nodes.append(Node("Concat", heads, ["raw"], {"axis": 1}))
     channels = members[0]["conv1.weight"].shape[1]
     return model_bytes(nodes, initializers, {"view": (1, channels, LOW_H, LOW_W)},
@@ -67,11 +78,13 @@ def ensemble_onnx(members: Sequence[dict[str, np.ndarray]]) -> bytes:
 
 class ToneForward:
     """``__call__(view)``: ``(C, LOW_H, LOW_W)`` float32 view -> ``(3, LOW_H / 4, LOW_W / 4)``
-    float32 grid (``beta``, ``gamma``, ``eps``), the mean of the members' bounded grids."""
+    float32 grid (``beta``, ``gamma``, ``eps``), the mean of the members' bounded grids
+    (``paddings``: each member's, as :func:`ensemble_onnx`)."""
 
-    def __init__(self, members: Sequence[dict[str, np.ndarray]]) -> None:
+    def __init__(self, members: Sequence[dict[str, np.ndarray]],
+                 paddings: Sequence[str] | None = None) -> None:
         self.count = len(members)
-        buffer = np.frombuffer(ensemble_onnx(members), np.uint8)
+        buffer = np.frombuffer(ensemble_onnx(members, paddings), np.uint8)
         self._net = cv2.dnn.readNetFromONNX(buffer)
 
     def __call__(self, view: np.ndarray) -> np.ndarray:

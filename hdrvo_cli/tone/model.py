@@ -24,6 +24,7 @@ from .curve import (
     NOISE_FLOOR,
     NOISE_KERNEL,
     NOISE_SCALE,
+    PADDINGS,
     STRIDES,
     VIEW_CHANNELS,
     VIEW_EPS,
@@ -51,17 +52,23 @@ class ToneNet(nn.Module):
     direct VO; 1: more contrast at the price of noise, for feature VO) as a constant fourth
     view channel. ``normalized``: the frame is first scaled by its exposure gain
     (:meth:`exposure`, as :func:`curve.exposure_gain`), so the curves see every exposure of a
-    noise-free scene alike; the curve applies to the scaled frame.
+    noise-free scene alike; the curve applies to the scaled frame. ``padding``: how the
+    3x3 convolutions see past the view's edge (:data:`curve.PADDINGS`): ``reflect`` gives a
+    uniform frame one curve everywhere, ``zeros`` (the first networks) curves the border
+    cells differently, an image-fixed pattern.
     """
 
-    def __init__(self, width: int = 16, profiles: bool = False, normalized: bool = False
-                 ) -> None:
+    def __init__(self, width: int = 16, profiles: bool = False, normalized: bool = False,
+                 padding: str = "zeros") -> None:
         super().__init__()
-        self.config = {"width": width, "profiles": profiles, "normalized": normalized}
+        if padding not in PADDINGS:
+            raise ValueError(f"padding must be one of {PADDINGS}, got {padding!r}")
+        self.config = {"width": width, "profiles": profiles, "normalized": normalized,
+                       "padding": padding}
         channels = layer_channels(width, VIEW_CHANNELS + profiles)
         for name in LAYERS[:-1]:
             setattr(self, name, nn.Conv2d(*channels[name], 3, stride=STRIDES.get(name, 1),
-                                          padding=1))
+                                          padding=1, padding_mode=padding))
         self.glob = nn.Linear(*channels["glob"])
         self.head = nn.Conv2d(*channels["head"], 1)
         with torch.no_grad():  # start as a mild global curve: gamma ~1.25, sigma ~0.4, eps 0.03

@@ -16,18 +16,19 @@ import numpy as np
 IR_VERSION = 8
 OPSET = 13
 _DATA_TYPES = {np.dtype(np.float32): 1, np.dtype(np.int64): 7}  # TensorProto.DataType
-_ATTR_INT, _ATTR_INTS = 2, 7  # AttributeProto.AttributeType
+_ATTR_INT, _ATTR_STRING, _ATTR_INTS = 2, 3, 7  # AttributeProto.AttributeType
 
 
 @dataclass
 class Node:
     """One ONNX operator: ``op`` (e.g. ``"Conv"``), its input and output value names and its
-    integer attributes (an ``int`` or a sequence of them, e.g. ``strides=[2, 2]``)."""
+    attributes: an ``int``, a sequence of them (e.g. ``strides=[2, 2]``) or a ``str``
+    (``mode="reflect"``)."""
 
     op: str
     inputs: Sequence[str]
     outputs: Sequence[str]
-    attributes: dict[str, int | Sequence[int]] = field(default_factory=dict)
+    attributes: dict[str, int | Sequence[int] | str] = field(default_factory=dict)
 
 
 def _varint(value: int) -> bytes:
@@ -50,7 +51,9 @@ def _bytes(number: int, payload: bytes | str) -> bytes:
     return _varint(number << 3 | 2) + _varint(len(payload)) + payload
 
 
-def _attribute(name: str, value: int | Sequence[int]) -> bytes:
+def _attribute(name: str, value: int | Sequence[int] | str) -> bytes:
+    if isinstance(value, str):
+        return _bytes(1, name) + _bytes(4, value) + _int(20, _ATTR_STRING)
     if isinstance(value, int):
         return _bytes(1, name) + _int(3, value) + _int(20, _ATTR_INT)
     return _bytes(1, name) + b"".join(_int(8, v) for v in value) + _int(20, _ATTR_INTS)

@@ -55,6 +55,7 @@ from .weights import (
     exposure_normalized,
     load_members,
     load_weights,
+    paddings,
     save_ensemble,
     save_weights,
 )
@@ -78,6 +79,7 @@ class ToneOptions:
     feature_noise_weight: float | None = None  # the noise weight at tolerance 1 (profiles)
     feature_clip: float | None = None  # the target's CLAHE clip limit at tolerance 1
     normalize_exposure: bool = False  # scale each frame to a fixed log-average first
+    padding: str = "zeros"  # the convolutions' padding (curve.PADDINGS)
     teacher: str | None = None  # tone-net weights (an ensemble) whose outputs are the targets
     smooth_weight: float = 0.05
     seed: int = 0
@@ -153,13 +155,14 @@ def load_teacher(path: str | Path, profiles: bool) -> ToneEnsemble:
     members, card = load_members(path)
     normalized = exposure_normalized(card)
     nets = []
-    for params in members:
+    for params, padding in zip(members, paddings(card), strict=True):
         width, channels = params["conv1.weight"].shape[:2]
         if channels != VIEW_CHANNELS + profiles:
             raise HdrvoError(f"--teacher {path}: its networks "
                              f"{'have' if channels > VIEW_CHANNELS else 'lack'} profiles, the "
                              "student's must match (--feature-noise-weight)")
-        net = ToneNet(int(width), profiles=profiles, normalized=normalized)
+        net = ToneNet(int(width), profiles=profiles, normalized=normalized,
+                      padding=padding)
         net.load_state_dict({k: torch.from_numpy(v) for k, v in params.items()})
         nets.append(net)
     return ToneEnsemble(nets).eval().requires_grad_(False)
@@ -216,7 +219,8 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     val_targets = _teach(teacher, val_inputs, val_targets, val_tolerance)
     clips = _clips(options)
     torch.manual_seed(options.seed)
-    net = ToneNet(options.width, profiles=profiles, normalized=options.normalize_exposure)
+    net = ToneNet(options.width, profiles=profiles, normalized=options.normalize_exposure,
+                  padding=options.padding)
     card: dict = {"training_data": str(data), "images": len(images),
                   "options": dataclasses.asdict(options)}
     if init is not None:

@@ -99,11 +99,22 @@ def load_members(path: str | Path) -> tuple[list[dict[str, np.ndarray]], dict]:
     return members, card
 
 
+def member_configs(card: dict) -> list[dict]:
+    """Each network's ``config`` (:class:`ToneNet`'s) from a weights file's ``card``, one per
+    member (one for a single network); keys added since a file was written are absent."""
+    return [member.get("config", {}) for member in card.get("members", [card])]
+
+
+def paddings(card: dict) -> list[str]:
+    """Each member's convolution padding (:data:`curve.PADDINGS`; ``zeros`` where the card
+    predates the choice)."""
+    return [config.get("padding", "zeros") for config in member_configs(card)]
+
+
 def exposure_normalized(card: dict) -> bool:
     """Whether the network(s) of a weights file with this ``card`` were trained with exposure
     normalization (every member alike; :func:`save_ensemble` checks)."""
-    cards = card.get("members", [card])
-    return bool(cards[0].get("config", {}).get("normalized", False))
+    return bool(member_configs(card)[0].get("normalized", False))
 
 
 def load_weights(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
