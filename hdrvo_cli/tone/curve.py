@@ -45,7 +45,8 @@ KEY_DELTA = 1.0 / 255  # offset inside the log-average (black pixels)
 GAIN_MIN, GAIN_MAX = 0.25, 32.0
 LAYERS = ("conv1", "conv2", "conv3", "conv4", "conv5", "head")  # 3x3 convs, then 1x1 head
 STRIDES = {"conv2": 2, "conv3": 2}
-# how the 3x3 convolutions pad the view (torch's padding_mode; ONNX Pad "constant" / "reflect")
+# how the 3x3 convolutions pad the view: torch's padding_mode; in the ONNX graph, zeros are
+# the Conv's own pads and reflect a Pad node before it
 PADDINGS = ("zeros", "reflect")
 
 

@@ -69,11 +69,9 @@ class ToneEnhancer(Enhancer):
         self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
-        pads = paddings(self.card)
-        if len(pads) not in (1, len(self.members)):
-            raise HdrvoError(f"tone-net card describes {len(pads)} networks, the weights hold "
-                             f"{len(self.members)}")
-        self._forward = ToneForward(self.members, pads * (len(self.members) // len(pads)))
+        pads = paddings(self.card)  # a single network's card covers every member given
+        self._forward = ToneForward(self.members,
+                                    pads * len(self.members) if len(pads) == 1 else pads)
         self._grid: np.ndarray | None = None
 
     def view(self, image: np.ndarray) -> tuple[np.ndarray, float]:
