@@ -215,6 +215,27 @@ def test_noise_margin_makes_small_noise_free_and_keeps_the_excess():
     assert parts[0.02]["noise"] == pytest.approx(0.08 / n, rel=1e-3)
 
 
+def test_shift_term_is_zero_for_a_pointwise_map_and_charges_a_position_dependent_one():
+    torch.manual_seed(0)
+    inputs, targets = torch.rand(8, 1, 48, 64), torch.rand(4, 1, 48, 64)
+    options = ToneOptions(shift_weight=0.5)
+    _, parts = tone_train.tone_loss(_Echo(), inputs, targets, options, shift=(5, 7))
+    assert parts["shift"] == 0.0  # the output of a pixel depends on that pixel alone
+
+    class Vignette(_Echo):  # a fixed pattern in image coordinates
+        def forward(self, x, tolerance=None):
+            ramp = torch.linspace(0.5, 1.0, x.shape[-1])
+            return x * ramp, torch.zeros(x.shape[0], 3, 2, 2)
+
+    loss, parts = tone_train.tone_loss(Vignette(), inputs, targets, options, shift=(5, 7))
+    _, off = tone_train.tone_loss(Vignette(), inputs, targets, ToneOptions())
+    assert parts["shift"] > 0.01 and "shift" not in off
+    assert float(loss) == pytest.approx(off["loss"] + 0.5 * parts["shift"], rel=1e-5)
+    low, high = tone_train.SHIFT_RANGE
+    shifts = [tone_train.random_shift(torch.Generator().manual_seed(i)) for i in range(20)]
+    assert all(low <= d <= high for pair in shifts for d in pair) and len(set(shifts)) > 5
+
+
 def test_weights_round_trip_and_bad_files(tmp_path):
     net = _random_net()
     path = save_weights(tmp_path / "t.npz", net, {"note": "test"})
@@ -379,6 +400,12 @@ def test_train_command_trains_tone_net(tmp_path, clean_images):
     assert result.exit_code == 0, result.output
     assert load_weights(tmp_path / "reflect" / "tone-net.npz")[1]["config"]["padding"] == \
         "reflect"
+    result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "shift"), "--steps", "2",
+                                       "--batch-size", "4", "--shift-weight", "0.5"])
+    assert result.exit_code == 0, result.output
+    log_header = (tmp_path / "shift" / "log.csv").read_text().splitlines()[0]
+    assert "train_shift" in log_header and "val_shift" in log_header
+    assert load_weights(tmp_path / "shift" / "tone-net.npz")[1]["options"]["shift_weight"] == 0.5
     result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "scaled"), "--steps", "1",
                                        "--batch-size", "2", "--normalize-exposure"])
     assert result.exit_code == 0, result.output

@@ -16,7 +16,11 @@ dark, noisy frames from turning into speckles; with ``noise_margin`` > 0 only th
 that amplitude costs, since VO ignores small noise — DSO's photometric residual is Huber
 beyond 9 gray levels, ORB's FAST corners need 7-20 — and is broken by large noise) and TV
 the total variation of the coefficient grid (smooth curves change slowly as the camera
-moves).
+moves). With ``shift_weight`` > 0 a last term, ``shift_weight * L1(y_a[s:], f(x_a[s:]))``,
+asks the lighting pairs' first captures to come out the same when the frame is cropped by a
+random offset ``s`` (:data:`SHIFT_RANGE` pixels down and right): a scene point keeps its
+brightness when the camera moves it across the image, which is DSO's brightness constancy
+(the network's view of the cropped frame is shifted and slightly zoomed).
 
 ``w_noise`` is ``noise_weight``, or, with ``feature_noise_weight`` set, a model with
 *profiles*: each pair draws a noise tolerance ``t`` in [0, 1], the network sees it as an
@@ -62,6 +66,8 @@ from .weights import (
 
 log = logging.getLogger("hdrvo")
 GRAD_SCALES = (1, 2, 4)
+SHIFT_RANGE = (4, 32)  # pixels of the 192 x 256 crop, each axis, for the shift term
+VALIDATION_SHIFT = (16, 16)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,6 +86,7 @@ class ToneOptions:
     feature_clip: float | None = None  # the target's CLAHE clip limit at tolerance 1
     normalize_exposure: bool = False  # scale each frame to a fixed log-average first
     padding: str = "zeros"  # the convolutions' padding (curve.PADDINGS)
+    shift_weight: float = 0.0  # the shift-consistency term (0: off)
     teacher: str | None = None  # tone-net weights (an ensemble) whose outputs are the targets
     smooth_weight: float = 0.05
     seed: int = 0
@@ -101,12 +108,14 @@ def noise_weights(options: ToneOptions, tolerance: torch.Tensor | None) -> torch
 
 
 def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
-              options: ToneOptions, tolerance: torch.Tensor | None = None
+              options: ToneOptions, tolerance: torch.Tensor | None = None,
+              shift: tuple[int, int] = VALIDATION_SHIFT
               ) -> tuple[torch.Tensor, dict[str, float]]:
     """The loss above for ``inputs`` ``(2P, 1, h, w)``, ``targets`` ``(P, 1, h, w)`` (or
     ``(P, 2, h, w)``: the targets at tolerance 0 and 1, blended by ``tolerance``; or
     ``(2P, 1, h, w)``: one per capture, a teacher's outputs) and, for a network with
-    profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]."""
+    profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]; ``shift`` ``(dy, dx)``: the
+    crop offset of the shift term (used where ``options.shift_weight`` > 0)."""
     pairs = inputs.shape[0] // 2
     if targets.shape[1] == 2:
         targets = torch.lerp(targets[:, :1], targets[:, 1:], tolerance[:, None, None, None])
@@ -134,7 +143,23 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
         weighted_noise + kept * options.smooth_weight * smooth
     parts = {"loss": total.item(), "fit": fit.item(), "grad": grad.item(),
              "invariance": invariance.item(), "noise": noise.item(), "smooth": smooth.item()}
+    if options.shift_weight > 0:
+        dy, dx = shift
+        lit = slice(noisy, pairs)  # the lighting pairs' first captures
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=options.bf16):
+            moved, _ = net(inputs[lit, :, dy:, dx:],
+                           None if tolerance is None else tolerance[lit])
+        shifted = F.l1_loss(moved.float(), y[lit, :, dy:, dx:])
+        total = total + options.shift_weight * shifted
+        parts.update(loss=total.item(), shift=shifted.item())
     return total, parts
+
+
+def random_shift(gen: torch.Generator) -> tuple[int, int]:
+    """A random ``(dy, dx)`` crop offset for the shift term, each in :data:`SHIFT_RANGE`."""
+    low, high = SHIFT_RANGE
+    dy, dx = torch.randint(low, high + 1, (2,), generator=gen).tolist()
+    return dy, dx
 
 
 def _clips(options: ToneOptions) -> tuple[float, ...]:
@@ -277,7 +302,8 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
             inputs, targets = training_batch(train_images, options.pairs, rng, gen, clips)
             tolerance = _tolerance(options, options.pairs, gen)
             targets = _teach(teacher, inputs, targets, tolerance)
-            loss, parts = tone_loss(net, inputs, targets, options, tolerance)
+            shift = random_shift(gen) if options.shift_weight > 0 else VALIDATION_SHIFT
+            loss, parts = tone_loss(net, inputs, targets, options, tolerance, shift)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
