@@ -231,6 +231,17 @@ def test_shift_term_is_zero_for_a_pointwise_map_and_charges_a_position_dependent
     _, off = tone_train.tone_loss(Vignette(), inputs, targets, ToneOptions())
     assert parts["shift"] > 0.01 and "shift" not in off
     assert float(loss) == pytest.approx(off["loss"] + 0.5 * parts["shift"], rel=1e-5)
+    # with profiles the weight follows each capture's tolerance: 0 -> 0.5, 1 -> 2.5
+    profiled = ToneOptions(shift_weight=0.5, feature_shift_weight=2.5, feature_noise_weight=1.0)
+    for t, weight in ((0.0, 0.5), (1.0, 2.5)):
+        tolerance = torch.full((4,), t)
+        loss, parts = tone_train.tone_loss(Vignette(), inputs, targets, profiled, tolerance,
+                                           shift=(5, 7))
+        _, off = tone_train.tone_loss(Vignette(), inputs, targets,
+                                      ToneOptions(feature_noise_weight=1.0), tolerance)
+        assert float(loss) == pytest.approx(off["loss"] + weight * parts["shift"], rel=1e-5)
+    assert tone_train.shift_on(ToneOptions(feature_shift_weight=1.0))
+    assert not tone_train.shift_on(ToneOptions(feature_shift_weight=0.0))
     low, high = tone_train.SHIFT_RANGE
     shifts = [tone_train.random_shift(torch.Generator().manual_seed(i)) for i in range(20)]
     assert all(low <= d <= high for pair in shifts for d in pair) and len(set(shifts)) > 5
@@ -406,6 +417,15 @@ def test_train_command_trains_tone_net(tmp_path, clean_images):
     log_header = (tmp_path / "shift" / "log.csv").read_text().splitlines()[0]
     assert "train_shift" in log_header and "val_shift" in log_header
     assert load_weights(tmp_path / "shift" / "tone-net.npz")[1]["options"]["shift_weight"] == 0.5
+    result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "fshift"), "--steps", "1",
+                                       "--batch-size", "4", "--feature-shift-weight", "1"])
+    assert result.exit_code != 0 and "needs --feature-noise-weight" in result.output
+    result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "fshift"), "--steps", "1",
+                                       "--batch-size", "4", "--feature-shift-weight", "1",
+                                       "--feature-noise-weight", "0.5"])
+    assert result.exit_code == 0, result.output
+    options = load_weights(tmp_path / "fshift" / "tone-net.npz")[1]["options"]
+    assert options["feature_shift_weight"] == 1.0 and options["shift_weight"] == 0.0
     result = CliRunner().invoke(main, [*args[:5], str(tmp_path / "scaled"), "--steps", "1",
                                        "--batch-size", "2", "--normalize-exposure"])
     assert result.exit_code == 0, result.output

@@ -96,6 +96,9 @@ def _crop(text: str | None) -> tuple[int, int] | None:
               help="tone-net: weight of the shift term: a frame and the same frame cropped "
                    "by a few pixels must come out the same where they overlap (brightness "
                    "constancy under camera motion).")
+@click.option("--feature-shift-weight", type=click.FloatRange(0), metavar="W",
+              help="tone-net with --feature-noise-weight: the shift term's weight at the "
+                   "feature end; it goes linearly from --shift-weight (direct) to W.")
 @click.option("--members", default=1, show_default=True, type=click.IntRange(1), metavar="K",
               help="tone-net: train K networks, seeds --seed to --seed + K - 1 (in "
                    "OUT/seed-<s>/), and write their ensemble OUT/tone-net.npz (run time "
@@ -115,7 +118,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
             noise_margin: float, feature_noise_weight: float | None,
             feature_clip: float | None, teacher: Path | None, normalize_exposure: bool,
-            padding: str, shift_weight: float, members: int,
+            padding: str, shift_weight: float, feature_shift_weight: float | None,
+            members: int,
             precision: str, seed: int,
             device: str, threads: int | None, resume: bool, overwrite: bool) -> None:
     """Train MODEL on the augment set DATA (a folder with manifest.jsonl); tone-net trains on
@@ -137,6 +141,7 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
                               feature_clip=feature_clip,
                               normalize_exposure=normalize_exposure, padding=padding,
                               shift_weight=shift_weight,
+                              feature_shift_weight=feature_shift_weight,
                               teacher=None if teacher is None else str(teacher), seed=seed,
                               bf16=precision == "bf16")
         weights = train_tone_ensemble(data, out, options, members, init=init, resume=resume,

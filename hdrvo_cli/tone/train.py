@@ -20,7 +20,9 @@ moves). With ``shift_weight`` > 0 a last term, ``shift_weight * L1(y_a[s:], f(x_
 asks the lighting pairs' first captures to come out the same when the frame is cropped by a
 random offset ``s`` (:data:`SHIFT_RANGE` pixels down and right): a scene point keeps its
 brightness when the camera moves it across the image, which is DSO's brightness constancy
-(the network's view of the cropped frame is shifted and slightly zoomed).
+(the network's view of the cropped frame is shifted and slightly zoomed); with
+``feature_shift_weight`` its weight goes linearly with the tolerance ``t`` below, from
+``shift_weight`` at ``t = 0`` to ``feature_shift_weight`` at ``t = 1``.
 
 ``w_noise`` is ``noise_weight``, or, with ``feature_noise_weight`` set, a model with
 *profiles*: each pair draws a noise tolerance ``t`` in [0, 1], the network sees it as an
@@ -87,6 +89,7 @@ class ToneOptions:
     normalize_exposure: bool = False  # scale each frame to a fixed log-average first
     padding: str = "zeros"  # the convolutions' padding (curve.PADDINGS)
     shift_weight: float = 0.0  # the shift-consistency term (0: off)
+    feature_shift_weight: float | None = None  # the shift weight at tolerance 1 (profiles)
     teacher: str | None = None  # tone-net weights (an ensemble) whose outputs are the targets
     smooth_weight: float = 0.05
     seed: int = 0
@@ -99,12 +102,23 @@ def _diffs(y: torch.Tensor) -> torch.Tensor:
                       (y[..., 1:, :] - y[..., :-1, :]).flatten(1)], 1)
 
 
+def profile_weights(direct: float, feature: float | None,
+                    tolerance: torch.Tensor | None) -> torch.Tensor:
+    """A term's weight for each pair's ``(P,)`` tolerance in [0, 1]: linear from ``direct``
+    (``t = 0``) to ``feature`` (``t = 1``); the scalar ``direct`` where ``feature`` is None."""
+    if feature is None or tolerance is None:
+        return torch.tensor(direct)
+    return direct + (feature - direct) * tolerance
+
+
 def noise_weights(options: ToneOptions, tolerance: torch.Tensor | None) -> torch.Tensor:
     """``w_noise(t)`` for each pair's ``(P,)`` tolerance (a scalar without profiles)."""
-    if options.feature_noise_weight is None:
-        return torch.tensor(options.noise_weight)
-    return options.noise_weight + (options.feature_noise_weight - options.noise_weight) * \
-        tolerance
+    return profile_weights(options.noise_weight, options.feature_noise_weight, tolerance)
+
+
+def shift_on(options: ToneOptions) -> bool:
+    """Whether the shift term is on at any tolerance."""
+    return options.shift_weight > 0 or (options.feature_shift_weight or 0) > 0
 
 
 def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
@@ -143,15 +157,16 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
         weighted_noise + kept * options.smooth_weight * smooth
     parts = {"loss": total.item(), "fit": fit.item(), "grad": grad.item(),
              "invariance": invariance.item(), "noise": noise.item(), "smooth": smooth.item()}
-    if options.shift_weight > 0:
+    if shift_on(options):
         dy, dx = shift
         lit = slice(noisy, pairs)  # the lighting pairs' first captures
+        lit_t = None if tolerance is None else tolerance[lit]
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=options.bf16):
-            moved, _ = net(inputs[lit, :, dy:, dx:],
-                           None if tolerance is None else tolerance[lit])
-        shifted = F.l1_loss(moved.float(), y[lit, :, dy:, dx:])
-        total = total + options.shift_weight * shifted
-        parts.update(loss=total.item(), shift=shifted.item())
+            moved, _ = net(inputs[lit, :, dy:, dx:], lit_t)
+        per_capture = (moved.float() - y[lit, :, dy:, dx:]).abs().mean(dim=(1, 2, 3))
+        weights = profile_weights(options.shift_weight, options.feature_shift_weight, lit_t)
+        total = total + (per_capture * weights).mean()
+        parts.update(loss=total.item(), shift=per_capture.mean().item())
     return total, parts
 
 
@@ -228,6 +243,9 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
                          "lighting pairs")
     if options.feature_clip is not None and options.feature_noise_weight is None:
         raise HdrvoError("--feature-clip needs --feature-noise-weight (a model with profiles)")
+    if options.feature_shift_weight is not None and options.feature_noise_weight is None:
+        raise HdrvoError("--feature-shift-weight needs --feature-noise-weight (a model with "
+                         "profiles)")
     if options.teacher is not None and options.feature_clip is not None:
         raise HdrvoError("--teacher replaces the CLAHE target: --feature-clip does not apply")
     checkpoint = out / "checkpoint.pt"
@@ -302,7 +320,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
             inputs, targets = training_batch(train_images, options.pairs, rng, gen, clips)
             tolerance = _tolerance(options, options.pairs, gen)
             targets = _teach(teacher, inputs, targets, tolerance)
-            shift = random_shift(gen) if options.shift_weight > 0 else VALIDATION_SHIFT
+            shift = random_shift(gen) if shift_on(options) else VALIDATION_SHIFT
             loss, parts = tone_loss(net, inputs, targets, options, tolerance, shift)
             opt.zero_grad(set_to_none=True)
             loss.backward()
