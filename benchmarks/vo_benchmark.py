@@ -138,6 +138,15 @@ def _trial_range(results: dict, system: str, sequence: str, method: str) -> str:
     return f"{min(tracked):.0f}-{max(tracked):.0f} %" if tracked else ""
 
 
+def _trial_mean(results: dict, system: str, sequence: str, method: str) -> float | None:
+    """The mean tracked % over a cell's trials (a failed trial counts 0); None without
+    per-trial runs."""
+    cell = next((c for c in results[system]["cells"]
+                 if c["sequence"] == sequence and c["method"] == method), None)
+    runs = [] if cell is None else cell["vo"].get("runs", [])
+    return sum(run.get("tracked_percent") or 0.0 for run in runs) / len(runs) if runs else None
+
+
 def _fmt(ate: float | None, tracked: float | None, best_ate: bool, best_tracked: bool) -> str:
     if tracked is None:
         return "n/a"
@@ -176,10 +185,17 @@ def judge(results: dict, models: str | dict[str, str]) -> list[str]:
     ``models``: one method, or the method to judge per VO system (a model's profiles:
     ``{"dso": "tone-net-direct", "orbslam3": "tone-net-feature"}``)."""
     values = _cell_values(results)
-    report, ate_wins, ate_rows = [], 0, 0
+    report, ate_wins, ate_rows, means = [], 0, 0, []
     for system, data in results.items():
         model = models if isinstance(models, str) else models[system]
+        mine_means, classical_means = [], []
         for seq in (s["name"] for s in data["sequences"]):
+            mine_mean = _trial_mean(results, system, seq, model)
+            best_mean = max((m for m in (_trial_mean(results, system, seq, c) for c in CLASSICAL)
+                             if m is not None), default=None)
+            if mine_mean is not None and best_mean is not None:
+                mine_means.append(mine_mean)
+                classical_means.append(best_mean)
             mine_ate, mine_t = values[system, seq, model]
             others = [v for (s, q, m), v in values.items() if s == system and q == seq]
             classical = {m: values[system, seq, m] for m in CLASSICAL
@@ -203,8 +219,15 @@ def judge(results: dict, models: str | dict[str, str]) -> list[str]:
                 verdict += " (trials: " + ", ".join(f"{m} {r}" for m, r in spread.items()) + ")"
             report.append(f"{LABELS[system]:9s} {seq}: {model} {_fmt(mine_ate, mine_t, 0, 0)} "
                           f"-> {verdict}")
+        if mine_means:
+            means.append(f"{LABELS[system]}: {model} {sum(mine_means) / len(mine_means):.1f} %, "
+                         "the best classical method per row "
+                         f"{sum(classical_means) / len(classical_means):.1f} %")
     report.append(f"ATE no worse than the best classical method on {ate_wins} of {ate_rows} "
                   f"rows (goal: >= {math.ceil(2 * ate_rows / 3)})")
+    if means:  # less at the mercy of one median than the counts (not a goal)
+        report.append("Tracked % averaged over every trial of every row (a failed trial 0): "
+                      + "; ".join(means))
     return report
 
 
