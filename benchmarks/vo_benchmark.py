@@ -129,22 +129,27 @@ def _cell_values(results: dict) -> dict[tuple[str, str, str], tuple[float | None
     return values
 
 
+def _trials(results: dict, system: str, sequence: str, method: str) -> list[float]:
+    """The tracked % of each of a cell's trials (a failed trial counts 0); empty without
+    per-trial runs or without the cell."""
+    cell = next((c for c in results[system]["cells"]
+                 if c["sequence"] == sequence and c["method"] == method), None)
+    runs = [] if cell is None else cell["vo"].get("runs", [])
+    return [run.get("tracked_percent") or 0.0 for run in runs]
+
+
 def _trial_range(results: dict, system: str, sequence: str, method: str) -> str:
     """The lowest and highest tracked % over a cell's trials, e.g. ``"0-95 %"`` ("" without
     per-trial runs); a failed trial counts 0."""
-    cell = next(c for c in results[system]["cells"]
-                if c["sequence"] == sequence and c["method"] == method)
-    tracked = [run.get("tracked_percent") or 0.0 for run in cell["vo"].get("runs", [])]
+    tracked = _trials(results, system, sequence, method)
     return f"{min(tracked):.0f}-{max(tracked):.0f} %" if tracked else ""
 
 
 def _trial_mean(results: dict, system: str, sequence: str, method: str) -> float | None:
     """The mean tracked % over a cell's trials (a failed trial counts 0); None without
     per-trial runs."""
-    cell = next((c for c in results[system]["cells"]
-                 if c["sequence"] == sequence and c["method"] == method), None)
-    runs = [] if cell is None else cell["vo"].get("runs", [])
-    return sum(run.get("tracked_percent") or 0.0 for run in runs) / len(runs) if runs else None
+    tracked = _trials(results, system, sequence, method)
+    return sum(tracked) / len(tracked) if tracked else None
 
 
 def _fmt(ate: float | None, tracked: float | None, best_ate: bool, best_tracked: bool) -> str:

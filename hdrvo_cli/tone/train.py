@@ -129,7 +129,7 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
     ``(P, 2, h, w)``: the targets at tolerance 0 and 1, blended by ``tolerance``; or
     ``(2P, 1, h, w)``: one per capture, a teacher's outputs) and, for a network with
     profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]; ``shift`` ``(dy, dx)``: the
-    crop offset of the shift term (used where ``options.shift_weight`` > 0)."""
+    crop offset of the shift term (used where :func:`shift_on`)."""
     pairs = inputs.shape[0] // 2
     if targets.shape[1] == 2:
         targets = torch.lerp(targets[:, :1], targets[:, 1:], tolerance[:, None, None, None])
