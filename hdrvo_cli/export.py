@@ -14,6 +14,10 @@ The graph is traced from :func:`hdrvo_cli.nets.fuse.inference_copy` (batch-norm 
 sub-pixel upsampling convs) and checked against the unmodified network. The model card
 (JSON) and this I/O description are embedded: TorchScript ``_extra_files``
 ``model_card.json`` and ``io.json``; ONNX ``metadata_props`` ``model_card`` and ``io``.
+
+tone-net is not traced: :func:`export_tone` writes its whole streaming step as an ONNX graph
+(:mod:`hdrvo_cli.tone.stream_onnx`, fixed ``(1, 3, 12, 16)`` state) and checks it against
+hdrvo's NumPy/OpenCV enhancer.
 """
 
 from __future__ import annotations
@@ -30,9 +34,15 @@ from torch import nn
 
 from .errors import HdrvoError
 from .frames.atomic import atomic_path
+from .modelfiles import VARIANTS
 from .nets.base import MULTIPLE, EnhancementNet
 from .nets.fuse import inference_copy
 from .nets.weights import load_network
+from .tone.enhancer import NAME as TONE_NAME
+from .tone.enhancer import ToneEnhancer, tone_enhancer
+from .tone.forward import GRID_H, GRID_W
+from .tone.stream_onnx import io_description as stream_io
+from .tone.stream_onnx import stream_onnx
 
 FORMATS = ("torchscript", "onnx")
 SUFFIXES = {".onnx": "onnx", ".pt": "torchscript", ".ts": "torchscript",
@@ -40,6 +50,8 @@ SUFFIXES = {".onnx": "onnx", ".pt": "torchscript", ".ts": "torchscript",
 TRACE_SIZE = (48, 64)  # (H, W) traced at; parity is also checked at an odd size
 CHECK_SIZE = (53, 75)
 OPSET = 17
+TONE_NAMES = (TONE_NAME, *VARIANTS)  # exported by export_tone, not traced from torch
+STATE_SHAPE = (1, 3, GRID_H, GRID_W)  # an exported tone-net's state
 
 
 class _Stateless(nn.Module):
@@ -101,12 +113,13 @@ class ExportReport:
     recurrent: bool
     parity: list[tuple[tuple[int, int], float]] = field(default_factory=list)
     parity_note: str = ""
+    reference: str = "PyTorch"  # what the exported file was checked against
 
     def summary(self) -> str:
         lines = [f"exported {self.model} ({'recurrent' if self.recurrent else 'per frame'}) "
                  f"as {self.format}: {self.path}"]
         for (h, w), diff in self.parity:
-            lines.append(f"parity vs PyTorch at {w}x{h}: max |diff| = {diff:.2e}")
+            lines.append(f"parity vs {self.reference} at {w}x{h}: max |diff| = {diff:.2e}")
         if self.parity_note:
             lines.append(self.parity_note)
         return "\n".join(lines)
@@ -215,13 +228,49 @@ def parity_check(net: EnhancementNet, path: Path, fmt: str
     return results, note
 
 
+def tone_parity(enhancer: ToneEnhancer, path: Path
+                ) -> tuple[list[tuple[tuple[int, int], float]], str]:
+    """Max |exported - ``enhancer``| of an exported tone-net (:func:`stream_onnx`) over two
+    chained frames at the trace size and an odd size, the state carried as a caller would."""
+    run, note = _runner(path, "onnx")
+    if run is None:
+        return [], note
+    results = []
+    for seed, size in enumerate((TRACE_SIZE, CHECK_SIZE), start=1):
+        frame = np.random.default_rng(seed).random(size, dtype=np.float32)
+        enhancer.reset()
+        state, worst = np.zeros(STATE_SHAPE, np.float32), 0.0
+        for image in (frame, frame[:, ::-1].copy()):  # the second frame checks the state
+            enhanced, state = run(image[None, None], state)
+            worst = max(worst, float(np.abs(enhanced[0, 0] - enhancer(image)).max()))
+        results.append((size, worst))
+    enhancer.reset()
+    return results, note
+
+
+def export_tone(model: str | Path, out: Path, check: bool) -> ExportReport:
+    """Write tone-net (a name of :data:`TONE_NAMES` or an ``.npz`` weights path) atomically
+    as the ONNX graph of its streaming step (:func:`stream_onnx`) at ``out``, its model card
+    and I/O description as metadata; with ``check``, compare it with hdrvo's own enhancer."""
+    enhancer = tone_enhancer(model)
+    metadata = {"model_card": json.dumps(enhancer.card),
+                "io": json.dumps(stream_io(enhancer))}
+    with atomic_path(out) as tmp:
+        tmp.write_bytes(stream_onnx(enhancer, metadata))
+        report = ExportReport(out, "onnx", enhancer.name, True, reference="hdrvo's tone-net")
+        if check:
+            report.parity, report.parity_note = tone_parity(enhancer, tmp)
+    return report
+
+
 def export_model(model: str | Path, out: str | Path, fmt: str | None = None, *,
                  overwrite: bool = False, check: bool = True) -> ExportReport:
     """Export a trained network (name or weights path) to ``out`` as TorchScript or ONNX.
 
     ``fmt`` defaults from the suffix of ``out`` (.onnx; .pt/.ts/.torchscript). The file is
     written atomically; an existing ``out`` is refused unless ``overwrite``. With ``check``
-    the exported file is run against eager PyTorch (ONNX through onnxruntime).
+    the exported file is run against eager PyTorch (ONNX through onnxruntime); tone-net
+    (ONNX only) is run against hdrvo's own NumPy/OpenCV enhancer.
     """
     out = Path(out)
     if fmt is None:
@@ -234,6 +283,11 @@ def export_model(model: str | Path, out: str | Path, fmt: str | None = None, *,
         raise HdrvoError(f"{out} exists (use --overwrite to replace it)")
     if not out.parent.is_dir():
         raise HdrvoError(f"output folder does not exist: {out.parent}")
+    if str(model) in TONE_NAMES or Path(model).suffix.lower() == ".npz":
+        if fmt != "onnx":
+            raise HdrvoError("tone-net exports as ONNX only (it runs without torch): "
+                             "give OUT the suffix .onnx")
+        return export_tone(model, out, check)
     net, card = load_network(model)
     with atomic_path(out) as tmp:
         (export_onnx if fmt == "onnx" else export_torchscript)(net, tmp, card)

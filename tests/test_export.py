@@ -134,3 +134,96 @@ def test_export_refuses_untrained_names(tmp_path, monkeypatch) -> None:
     with pytest.raises(HdrvoError, match="no trained weights for 'ft-lstm'"):
         export_model("ft-lstm", tmp_path / "ft.onnx")
     assert not (tmp_path / "ft.onnx").exists()
+
+
+def _tone_frames(count: int, height: int, width: int) -> list[np.ndarray]:
+    """Dark, noisy frames of a moving ramp with texture: where tone-net's curves work hardest."""
+    rng = np.random.default_rng(3)
+    texture = rng.random((height, width + count), dtype=np.float32)
+    ramp = np.linspace(0.02, 0.3, width + count, dtype=np.float32)
+    scene = 0.6 * ramp + 0.2 * ramp * texture
+    return [np.clip(scene[:, t:t + width] + rng.normal(0, 0.01, (height, width)), 0, 1)
+            .astype(np.float32) for t in range(count)]
+
+
+def _tone_run(path: Path, frames: list[np.ndarray], state: np.ndarray | None = None
+              ) -> tuple[list[np.ndarray], np.ndarray]:
+    run = _onnx_runner(path)
+    state = np.zeros((1, 3, 12, 16), np.float32) if state is None else state
+    out = []
+    for frame in frames:
+        enhanced, state = run(frame[None, None], state)
+        out.append(enhanced[0, 0])
+    return out, state
+
+
+@pytest.mark.parametrize("name", ["tone-net-direct", "tone-net-feature"])
+def test_tone_export_streams_like_the_enhancer(name: str, tmp_path) -> None:
+    from hdrvo_cli.tone.enhancer import tone_enhancer
+
+    out = tmp_path / f"{name}.onnx"
+    report = export_model(name, out)
+    assert report.model == name and report.format == "onnx" and report.recurrent
+    assert len(report.parity) == 2 and all(diff < 1e-5 for _, diff in report.parity)
+    assert "parity vs hdrvo's tone-net" in report.summary()
+    model = onnx.load(str(out))
+    onnx.checker.check_model(model, full_check=True)
+    inputs = {i.name: [d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim]
+              for i in model.graph.input}
+    assert inputs == {"image": [1, 1, "height", "width"], "state": [1, 3, 12, 16]}
+    card, io = _metadata(out, "onnx")
+    assert card["architecture"] == "tone-net" and io["profile"] == name.split("-")[-1]
+
+    # the C++ pattern at a size that is no multiple of the 64 x 48 view: 6 chained frames,
+    # then a reset (zeros) mid-stream, which must start over like a fresh enhancer
+    frames = _tone_frames(6, 101, 131)
+    enhancer = tone_enhancer(name)
+    got, state = _tone_run(out, frames)
+    for frame, enhanced in zip(frames, got, strict=True):
+        np.testing.assert_allclose(enhanced, enhancer(frame), atol=1e-5)
+    assert state.shape == (1, 3, 12, 16) and np.abs(state).max() > 0
+    enhancer.reset()
+    restarted, _ = _tone_run(out, frames[3:4])
+    np.testing.assert_allclose(restarted[0], enhancer(frames[3]), atol=1e-5)
+    carried, _ = _tone_run(out, frames[3:4], state)
+    assert np.abs(carried[0] - restarted[0]).max() > 1e-3  # the state is really used
+
+
+def test_tone_export_bakes_the_profile_in(tmp_path) -> None:
+    frames = _tone_frames(1, 60, 80)
+    outputs = {}
+    for name in ("tone-net-direct", "tone-net-feature"):
+        export_model(name, tmp_path / f"{name}.onnx", check=False)
+        outputs[name] = _tone_run(tmp_path / f"{name}.onnx", frames)[0][0]
+    # feature VO's profile passes on more local contrast in the dark
+    assert outputs["tone-net-feature"].std() > outputs["tone-net-direct"].std()
+
+
+def test_tone_export_of_a_weights_file(tmp_path) -> None:
+    """A user's weights: exposure normalization and reflect padding go into the graph too."""
+    from hdrvo_cli.tone.enhancer import ToneEnhancer
+    from hdrvo_cli.tone.model import ToneNet
+    from hdrvo_cli.tone.weights import load_members
+    from hdrvo_cli.tone.weights import save_weights as save_tone
+
+    torch.manual_seed(5)
+    net = ToneNet(normalized=True, padding="reflect")
+    with torch.no_grad():
+        net.head.weight.normal_(0, 0.3)
+    weights = save_tone(tmp_path / "mine.npz", net, {"training_data": "export test"})
+    report = export_model(weights, tmp_path / "mine.onnx")
+    assert report.model == "tone-net" and all(diff < 1e-5 for _, diff in report.parity)
+    frames = [np.clip(4.0 * f, 0, 1) for f in _tone_frames(3, 70, 90)]  # another exposure gain
+    enhancer = ToneEnhancer(*load_members(weights))
+    for frame, enhanced in zip(frames, _tone_run(tmp_path / "mine.onnx", frames)[0],
+                               strict=True):
+        np.testing.assert_allclose(enhanced, enhancer(frame), atol=1e-5)
+
+
+def test_cli_tone_export_is_onnx_only(tmp_path) -> None:
+    runner = CliRunner()
+    bad = runner.invoke(main, ["export", "--model", "tone-net", str(tmp_path / "t.pt")])
+    assert bad.exit_code == 2 and "ONNX only" in bad.output
+    good = runner.invoke(main, ["export", "--model", "tone-net", str(tmp_path / "t.onnx")])
+    assert good.exit_code == 0 and "max |diff|" in good.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.onnx"]

@@ -70,8 +70,8 @@ class ToneEnhancer(Enhancer):
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
         pads = paddings(self.card)  # a single network's card covers every member given
-        self._forward = ToneForward(self.members,
-                                    pads * len(self.members) if len(pads) == 1 else pads)
+        self.paddings = pads * len(self.members) if len(pads) == 1 else pads
+        self._forward = ToneForward(self.members, self.paddings)
         self._grid: np.ndarray | None = None
 
     def view(self, image: np.ndarray) -> tuple[np.ndarray, float]:

@@ -59,18 +59,26 @@ def _member(i: int, params: dict[str, np.ndarray], padding: str, nodes: list[Nod
     return conv("head", relu(f"m{i}.sum"), head, params["head.bias"])
 
 
-def ensemble_onnx(members: Sequence[dict[str, np.ndarray]],
-                  paddings: Sequence[str] | None = None) -> bytes:
-    """The ONNX model of ``members`` (parameter dicts as written by
-    :func:`hdrvo_cli.tone.weights.save_weights`) with their convolutions' ``paddings`` (one
-    per member; default all ``zeros``): input ``view`` ``(1, C, LOW_H, LOW_W)``, output
-    ``raw`` ``(1, K * 3, LOW_H / 4, LOW_W / 4)``, each member's unbounded head."""
-    nodes: list[Node] = []
-    initializers: dict[str, np.ndarray] = {}
+def member_nodes(members: Sequence[dict[str, np.ndarray]], paddings: Sequence[str] | None,
+                 nodes: list[Node], initializers: dict[str, np.ndarray]) -> str:
+    """Append the branches of ``members`` (parameter dicts as written by
+    :func:`hdrvo_cli.tone.weights.save_weights`, their convolutions padded as ``paddings``,
+    one per member; default all ``zeros``) from the value ``view`` ``(1, C, LOW_H, LOW_W)``;
+    return the name of their concatenated raw heads ``(1, K * 3, LOW_H / 4, LOW_W / 4)``."""
     paddings = paddings or ["zeros"] * len(members)
     heads = [_member(i, params, padding, nodes, initializers)
              for i, (params, padding) in enumerate(zip(members, paddings, strict=True))]
     nodes.append(Node("Concat", heads, ["raw"], {"axis": 1}))
+    return "raw"
+
+
+def ensemble_onnx(members: Sequence[dict[str, np.ndarray]],
+                  paddings: Sequence[str] | None = None) -> bytes:
+    """The ONNX model of :func:`member_nodes`: input ``view`` ``(1, C, LOW_H, LOW_W)``,
+    output ``raw`` ``(1, K * 3, LOW_H / 4, LOW_W / 4)``, each member's unbounded head."""
+    nodes: list[Node] = []
+    initializers: dict[str, np.ndarray] = {}
+    member_nodes(members, paddings, nodes, initializers)
     channels = members[0]["conv1.weight"].shape[1]
     return model_bytes(nodes, initializers, {"view": (1, channels, LOW_H, LOW_W)},
                        {"raw": (1, len(members) * COEFFICIENTS, GRID_H, GRID_W)}, "tone-net")

@@ -3,7 +3,8 @@ package (protobuf written by hand, the ``onnx.proto`` fields a convolutional gra
 
 It exists so that inference can hand tone-net to OpenCV's DNN module
 (``cv2.dnn.readNetFromONNX(buffer)``), which runs these tiny convolutions about twice as
-fast as NumPy im2col products, while the weights stay plain ``.npz`` arrays.
+fast as NumPy im2col products, while the weights stay plain ``.npz`` arrays; ``hdrvo export``
+writes tone-net's whole streaming step with it (:mod:`hdrvo_cli.tone.stream_onnx`).
 """
 
 from __future__ import annotations
@@ -75,22 +76,30 @@ def _tensor(name: str, array: np.ndarray) -> bytes:
             + _bytes(8, name) + _bytes(9, data))
 
 
-def _value_info(name: str, shape: Sequence[int]) -> bytes:
-    dims = b"".join(_bytes(1, _int(1, d)) for d in shape)  # TensorShapeProto.Dimension
+def _dimension(size: int | str) -> bytes:
+    """A ``TensorShapeProto.Dimension``: ``dim_value`` or, for a name, ``dim_param``."""
+    return _bytes(2, size) if isinstance(size, str) else _int(1, size)
+
+
+def _value_info(name: str, shape: Sequence[int | str]) -> bytes:
+    dims = b"".join(_bytes(1, _dimension(d)) for d in shape)
     tensor_type = _int(1, _DATA_TYPES[np.dtype(np.float32)]) + _bytes(2, dims)
     return _bytes(1, name) + _bytes(2, _bytes(1, tensor_type))
 
 
 def model_bytes(nodes: Sequence[Node], initializers: dict[str, np.ndarray],
-                inputs: dict[str, Sequence[int]], outputs: dict[str, Sequence[int]],
-                name: str = "graph") -> bytes:
+                inputs: dict[str, Sequence[int | str]], outputs: dict[str, Sequence[int | str]],
+                name: str = "graph", metadata: dict[str, str] | None = None) -> bytes:
     """A serialized ONNX ``ModelProto`` (IR 8, default opset 13) of ``nodes`` in order, with
-    ``initializers`` (float32 or int64 arrays) and float32 ``inputs`` / ``outputs`` of the
-    given static shapes."""
+    ``initializers`` (float32 or int64 arrays), float32 ``inputs`` / ``outputs`` of the given
+    shapes (an ``int`` per fixed dimension, a name per dynamic one) and ``metadata`` as the
+    model's ``metadata_props``."""
     graph = (b"".join(_bytes(1, _node(node)) for node in nodes) + _bytes(2, name)
              + b"".join(_bytes(5, _tensor(k, v)) for k, v in initializers.items())
              + b"".join(_bytes(11, _value_info(k, v)) for k, v in inputs.items())
              + b"".join(_bytes(12, _value_info(k, v)) for k, v in outputs.items()))
     opset = _bytes(1, "") + _int(2, OPSET)
-    return _int(1, IR_VERSION) + _bytes(2, "hdrvo") + _bytes(7, graph) + _bytes(8, opset)
+    props = b"".join(_bytes(14, _bytes(1, k) + _bytes(2, v)) for k, v in (metadata or {}).items())
+    return (_int(1, IR_VERSION) + _bytes(2, "hdrvo") + _bytes(7, graph) + _bytes(8, opset)
+            + props)
 

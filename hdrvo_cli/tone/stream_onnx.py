@@ -1,0 +1,192 @@
+"""tone-net's whole streaming step as one ONNX graph, for C++ VO front-ends (``hdrvo export``).
+
+One call of the graph is one call of :class:`hdrvo_cli.tone.enhancer.ToneEnhancer`: the view
+(area-downsampled frame, its log, the noise channel; exposure normalization and the profile's
+noise tolerance where the weights have them), every member's network, the bounded and
+averaged coefficient grid, the running average over frames, and the tone curve at full
+resolution. Inputs and outputs:
+
+- ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
+- ``state``: ``(1, 3, LOW_H / 4, LOW_W / 4)`` float32, the running grid: zeros for the first
+  frame (and after a reset or a resolution change), then the previous ``state_out``;
+- ``enhanced``: ``(1, 1, H, W)`` float32 in (0, 1); ``state_out``: the new running grid.
+
+The area downsampling is exact for any ``H, W`` (as OpenCV's ``INTER_AREA``), and so is the
+bilinear upsampling of the grid (as ``INTER_LINEAR``): each is two matrix products with
+weights built in the graph from the frame's size (faster in onnxruntime than its Resize).
+Written with :mod:`hdrvo_cli.tone.onnx_writer` (ONNX opset 13), so it needs neither torch
+nor the onnx package.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .curve import (
+    EPS_MAX,
+    EPS_MIN,
+    GAIN_MAX,
+    GAIN_MIN,
+    GAMMA_MAX,
+    GAMMA_MIN,
+    KEY,
+    KEY_DELTA,
+    LOW_H,
+    LOW_W,
+    NOISE_FLOOR,
+    NOISE_SCALE,
+    VIEW_EPS,
+)
+from .enhancer import PROFILES, ToneEnhancer
+from .forward import GRID_H, GRID_W, member_nodes
+from .onnx_writer import Node, model_bytes
+
+_FLOAT = 1  # TensorProto.FLOAT, for Cast
+
+
+class _Graph:
+    """Nodes and initializers in the making: :meth:`op` appends one node and names its output."""
+
+    def __init__(self) -> None:
+        self.nodes: list[Node] = []
+        self.initializers: dict[str, np.ndarray] = {}
+
+    def const(self, name: str, value) -> str:
+        array = np.asarray(value)
+        self.initializers[name] = array.astype(np.int64 if array.dtype.kind == "i" else np.float32)
+        return name
+
+    def op(self, op: str, *inputs: str, out: str | None = None, **attributes) -> str:
+        out = out or f"{op.lower()}{len(self.nodes)}"
+        self.nodes.append(Node(op, inputs, [out], attributes))
+        return out
+
+
+def _area_weights(g: _Graph, length: str, size: int) -> str:
+    """``(size, length)`` box-overlap weights that average ``length`` pixels (an int64 scalar
+    value) down to ``size`` cells, as ``INTER_AREA`` does."""
+    step = g.op("Div", g.op("Cast", length, to=_FLOAT), g.const(f"cells{size}", float(size)))
+    x = g.op("Cast", g.op("Range", g.const("zero", 0), length, g.const("one", 1)), to=_FLOAT)
+    cells = np.arange(size, dtype=np.float32)[:, None]
+    low = g.op("Mul", g.const(f"low{size}", cells), step)
+    high = g.op("Mul", g.const(f"high{size}", cells + 1), step)
+    overlap = g.op("Sub", g.op("Min", g.op("Add", x, g.const("onef", 1.0)), high),
+                   g.op("Max", x, low))
+    return g.op("Div", g.op("Relu", overlap), step)
+
+
+def _linear_weights(g: _Graph, length: str, size: int) -> str:
+    """``(length, size)`` weights that upsample ``size`` cells to ``length`` pixels (an int64
+    scalar value) bilinearly with half-pixel centres, clamped at the ends (as OpenCV's
+    ``INTER_LINEAR`` and torch's ``align_corners=False``)."""
+    pixels = g.op("Cast", g.op("Range", g.const("zero", 0), length, g.const("one", 1)), to=_FLOAT)
+    scale = g.op("Div", g.const(f"cells{size}", float(size)), g.op("Cast", length, to=_FLOAT))
+    source = g.op("Sub", g.op("Mul", g.op("Add", pixels, g.const("half", 0.5)), scale),
+                  g.const("half", 0.5))
+    source = g.op("Clip", source, g.const("zerof", 0.0), g.const(f"last{size}", size - 1.0))
+    offset = g.op("Sub", g.op("Unsqueeze", source, g.const("axis1", [1])),
+                  g.const(f"cell_index{size}", np.arange(size, dtype=np.float32)[None]))
+    return g.op("Relu", g.op("Sub", g.const("onef", 1.0), g.op("Abs", offset)))
+
+
+def _second_difference(g: _Graph, value: str, axis: int) -> str:
+    """``x[i] - 2 x[i + 1] + x[i + 2]`` along ``axis`` (two shorter): one factor of the
+    separable noise kernel (:data:`curve.NOISE_KERNEL`), as three slices (in onnxruntime a
+    one-channel Conv is slower)."""
+    def shifted(start: int, end: int) -> str:
+        return g.op("Slice", value, g.const(f"from{start}", [start]),
+                    g.const(f"to{end}", [end]), g.const(f"axis{axis}s", [axis]))
+
+    middle = g.op("Mul", shifted(1, -1), g.const("two", 2.0))
+    return g.op("Add", g.op("Sub", shifted(0, -2), middle), shifted(2, np.iinfo(np.int64).max))
+
+
+def _bounded_mean(g: _Graph, raw: str, members: int) -> str:
+    """``(1, 3 K, h, w)`` raw heads -> ``(1, 3, h, w)``: each member's ``gamma`` and ``eps``
+    bounded by sigmoids (as :func:`curve.bound_coefficients`), then the members' mean."""
+    stacked = g.op("Reshape", raw, g.const("members", [members, 3, GRID_H, GRID_W]))
+    beta, gamma, eps = (f"coef{i}" for i in range(3))
+    g.nodes.append(Node("Split", [stacked, g.const("thirds", [1, 1, 1])], [beta, gamma, eps],
+                        {"axis": 1}))
+
+    def bounded(value: str, low: float, high: float, name: str) -> str:
+        scaled = g.op("Mul", g.op("Sigmoid", value), g.const(f"{name}_span", high - low))
+        return g.op("Add", scaled, g.const(f"{name}_min", low))
+
+    grid = g.op("Concat", beta, bounded(gamma, GAMMA_MIN, GAMMA_MAX, "gamma"),
+                bounded(eps, EPS_MIN, EPS_MAX, "eps"), axis=1)
+    return g.op("ReduceMean", grid, axes=[0], keepdims=1)
+
+
+def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) -> bytes:
+    """The ONNX model of one streaming step of ``enhancer`` (its members, profile, exposure
+    normalization and smoothing; see the module docstring), with ``metadata`` as its
+    ``metadata_props``."""
+    g = _Graph()
+    shape = g.op("Shape", "image")
+    height = g.op("Gather", shape, g.const("axis2", 2), axis=0)
+    width = g.op("Gather", shape, g.const("axis3", 3), axis=0)
+    rows, cols = _area_weights(g, height, LOW_H), _area_weights(g, width, LOW_W)
+    cols_t = g.op("Transpose", cols, perm=[1, 0])
+
+    def area(image: str) -> str:
+        return g.op("MatMul", g.op("MatMul", rows, image), cols_t)
+
+    small = area("image")
+    response = g.op("Pad", "image", g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
+    for axis in (2, 3):  # NOISE_KERNEL is [1, -2, 1] down the rows times across the columns
+        response = _second_difference(g, response, axis)
+    noise = g.op("Mul", area(g.op("Abs", response)), g.const("noise_scale", NOISE_SCALE))
+    frame = "image"
+    if enhancer.normalized:
+        log_mean = g.op("ReduceMean", g.op("Log", g.op("Add", small, g.const("key_delta",
+                                                                            KEY_DELTA))),
+                        axes=[2, 3], keepdims=1)
+        gain = g.op("Clip", g.op("Div", g.const("key", KEY), g.op("Exp", log_mean)),
+                    g.const("gain_min", GAIN_MIN), g.const("gain_max", GAIN_MAX))
+        small, noise, frame = (g.op("Mul", v, gain) for v in (small, noise, frame))
+    parts = [small, g.op("Log", g.op("Add", small, g.const("view_eps", VIEW_EPS))),
+             g.op("Log", g.op("Add", noise, g.const("noise_floor", NOISE_FLOOR)))]
+    if enhancer.has_profiles:
+        parts.append(g.const("tolerance", np.full((1, 1, LOW_H, LOW_W),
+                                                  PROFILES[enhancer.profile], np.float32)))
+    g.op("Concat", *parts, axis=1, out="view")
+    raw = member_nodes(enhancer.members, enhancer.paddings, g.nodes, g.initializers)
+    fresh = _bounded_mean(g, raw, len(enhancer.members))
+
+    # the running grid: the fresh one where the state is all zeros, else the moving average
+    started = g.op("Cast", g.op("Greater", g.op("ReduceMax", g.op("Abs", "state"), keepdims=0),
+                                g.const("zerof", 0.0)), to=_FLOAT)
+    share = g.op("Sub", g.const("onef", 1.0),
+                 g.op("Mul", started, g.const("memory", 1.0 - enhancer.smoothing)))
+    grid = g.op("Add", "state", g.op("Mul", share, g.op("Sub", fresh, "state")), out="state_out")
+
+    up = g.op("MatMul", g.op("MatMul", _linear_weights(g, height, GRID_H), grid),
+              g.op("Transpose", _linear_weights(g, width, GRID_W), perm=[1, 0]))
+    beta, gamma, eps = "beta", "gamma", "eps"
+    g.nodes.append(Node("Split", [up, g.const("thirds", [1, 1, 1])], [beta, gamma, eps],
+                        {"axis": 1}))
+    curve = g.op("Add", beta, g.op("Mul", gamma, g.op("Log", g.op("Add", frame, eps))))
+    g.op("Sigmoid", curve, out="enhanced")
+    frame_shape = (1, 1, "height", "width")
+    state_shape = (1, 3, GRID_H, GRID_W)
+    return model_bytes(g.nodes, g.initializers,
+                       {"image": frame_shape, "state": state_shape},
+                       {"enhanced": frame_shape, "state_out": state_shape},
+                       enhancer.name, metadata)
+
+
+def io_description(enhancer: ToneEnhancer) -> dict:
+    """Names, shapes and ranges of :func:`stream_onnx`'s inputs and outputs, for its metadata."""
+    state = f"(1, 3, {GRID_H}, {GRID_W}) float32"
+    return {
+        "inputs": {"image": f"(1, 1, H, W) float32 gray in [0, 1], H >= {LOW_H}, W >= {LOW_W}",
+                   "state": f"{state}: zeros at the first frame, after a reset and when the "
+                            "frame size changes, else the previous state_out"},
+        "outputs": {"enhanced": "(1, 1, H, W) float32 in (0, 1)",
+                    "state_out": f"{state}: the running coefficient grid (beta, gamma, eps)"},
+        "state_shape": [1, 3, GRID_H, GRID_W],
+        "profile": enhancer.profile,
+        "smoothing": enhancer.smoothing,
+        "members": len(enhancer.members),
+    }
