@@ -62,11 +62,16 @@ class _Graph:
         return out
 
 
+def _pixels(g: _Graph, length: str) -> str:
+    """``0, 1, ..., length - 1`` as float32 (``length``: an int64 scalar value)."""
+    return g.op("Cast", g.op("Range", g.const("zero", 0), length, g.const("one", 1)), to=_FLOAT)
+
+
 def _area_weights(g: _Graph, length: str, size: int) -> str:
     """``(size, length)`` box-overlap weights that average ``length`` pixels (an int64 scalar
     value) down to ``size`` cells, as ``INTER_AREA`` does."""
     step = g.op("Div", g.op("Cast", length, to=_FLOAT), g.const(f"cells{size}", float(size)))
-    x = g.op("Cast", g.op("Range", g.const("zero", 0), length, g.const("one", 1)), to=_FLOAT)
+    x = _pixels(g, length)
     cells = np.arange(size, dtype=np.float32)[:, None]
     low = g.op("Mul", g.const(f"low{size}", cells), step)
     high = g.op("Mul", g.const(f"high{size}", cells + 1), step)
@@ -79,9 +84,8 @@ def _linear_weights(g: _Graph, length: str, size: int) -> str:
     """``(length, size)`` weights that upsample ``size`` cells to ``length`` pixels (an int64
     scalar value) bilinearly with half-pixel centres, clamped at the ends (as OpenCV's
     ``INTER_LINEAR`` and torch's ``align_corners=False``)."""
-    pixels = g.op("Cast", g.op("Range", g.const("zero", 0), length, g.const("one", 1)), to=_FLOAT)
     scale = g.op("Div", g.const(f"cells{size}", float(size)), g.op("Cast", length, to=_FLOAT))
-    source = g.op("Sub", g.op("Mul", g.op("Add", pixels, g.const("half", 0.5)), scale),
+    source = g.op("Sub", g.op("Mul", g.op("Add", _pixels(g, length), g.const("half", 0.5)), scale),
                   g.const("half", 0.5))
     source = g.op("Clip", source, g.const("zerof", 0.0), g.const(f"last{size}", size - 1.0))
     offset = g.op("Sub", g.op("Unsqueeze", source, g.const("axis1", [1])),
