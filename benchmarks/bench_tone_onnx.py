@@ -24,8 +24,9 @@ import cv2
 import numpy as np
 import onnxruntime
 
-from hdrvo_cli.export import STATE_SHAPE, export_model
+from hdrvo_cli.export import export_model
 from hdrvo_cli.tone.enhancer import PROFILES, tone_enhancer
+from hdrvo_cli.tone.stream_onnx import STATE_SHAPE
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared/data/euroc_v1_01_micro"
 

@@ -40,9 +40,8 @@ from .nets.fuse import inference_copy
 from .nets.weights import load_network
 from .tone.enhancer import NAME as TONE_NAME
 from .tone.enhancer import ToneEnhancer, tone_enhancer
-from .tone.forward import GRID_H, GRID_W
+from .tone.stream_onnx import STATE_SHAPE, stream_onnx
 from .tone.stream_onnx import io_description as stream_io
-from .tone.stream_onnx import stream_onnx
 
 FORMATS = ("torchscript", "onnx")
 SUFFIXES = {".onnx": "onnx", ".pt": "torchscript", ".ts": "torchscript",
@@ -51,7 +50,6 @@ TRACE_SIZE = (48, 64)  # (H, W) traced at; parity is also checked at an odd size
 CHECK_SIZE = (53, 75)
 OPSET = 17
 TONE_NAMES = (TONE_NAME, *VARIANTS)  # exported by export_tone, not traced from torch
-STATE_SHAPE = (1, 3, GRID_H, GRID_W)  # an exported tone-net's state
 
 
 class _Stateless(nn.Module):

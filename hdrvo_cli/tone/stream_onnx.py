@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .curve import (
+    COEFFICIENTS,
     EPS_MAX,
     EPS_MIN,
     GAIN_MAX,
@@ -42,6 +43,7 @@ from .forward import GRID_H, GRID_W, member_nodes
 from .onnx_writer import Node, model_bytes
 
 _FLOAT = 1  # TensorProto.FLOAT, for Cast
+STATE_SHAPE = (1, COEFFICIENTS, GRID_H, GRID_W)  # the running grid, in and out
 
 
 class _Graph:
@@ -173,23 +175,22 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     curve = g.op("Add", beta, g.op("Mul", gamma, g.op("Log", g.op("Add", frame, eps))))
     g.op("Sigmoid", curve, out="enhanced")
     frame_shape = (1, 1, "height", "width")
-    state_shape = (1, 3, GRID_H, GRID_W)
     return model_bytes(g.nodes, g.initializers,
-                       {"image": frame_shape, "state": state_shape},
-                       {"enhanced": frame_shape, "state_out": state_shape},
+                       {"image": frame_shape, "state": STATE_SHAPE},
+                       {"enhanced": frame_shape, "state_out": STATE_SHAPE},
                        enhancer.name, metadata)
 
 
 def io_description(enhancer: ToneEnhancer) -> dict:
     """Names, shapes and ranges of :func:`stream_onnx`'s inputs and outputs, for its metadata."""
-    state = f"(1, 3, {GRID_H}, {GRID_W}) float32"
+    state = f"{STATE_SHAPE} float32"
     return {
         "inputs": {"image": f"(1, 1, H, W) float32 gray in [0, 1], H >= {LOW_H}, W >= {LOW_W}",
                    "state": f"{state}: zeros at the first frame, after a reset and when the "
                             "frame size changes, else the previous state_out"},
         "outputs": {"enhanced": "(1, 1, H, W) float32 in (0, 1)",
                     "state_out": f"{state}: the running coefficient grid (beta, gamma, eps)"},
-        "state_shape": [1, 3, GRID_H, GRID_W],
+        "state_shape": list(STATE_SHAPE),
         "profile": enhancer.profile,
         "smoothing": enhancer.smoothing,
         "members": len(enhancer.members),
