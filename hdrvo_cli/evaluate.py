@@ -599,7 +599,8 @@ def evaluate(
         source, source_recipe = _degraded_input(spec, out, seed)
         for method, model in models.items():
             options = enhancer_options(model, device=device)
-            recipe = {"input": source_recipe, "model": _model_id(model), "options": options}
+            recipe = {"input": source_recipe, "model": _model_id(model), "options": options,
+                      "settings": enhancers[method].settings()}
             enhanced = _enhanced(source, spec, method, enhancers[method], out, recipe)
             folder = enhanced.folder
             summary, inliers = _frontend(enhanced, spec, f"{spec.name} / {method}")

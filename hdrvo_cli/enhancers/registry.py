@@ -28,6 +28,11 @@ class Enhancer:
     def reset(self) -> None:
         """Forget any state carried from earlier frames (no-op for per-frame enhancers)."""
 
+    def settings(self) -> dict[str, float | str]:
+        """What decides the output besides the model's name and weights (part of the
+        evaluation cache's key); none for most enhancers."""
+        return {}
+
 
 # name -> "module:factory" inside hdrvo_cli, imported on first use so that listing names or
 # running a classical enhancer does not import torch.
