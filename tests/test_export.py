@@ -19,6 +19,7 @@ from hdrvo_cli.export import export_model
 from hdrvo_cli.nets import NETWORK_NAMES, run_sequence
 from hdrvo_cli.nets import build_network as build
 from hdrvo_cli.nets.weights import load_network, save_weights
+from hdrvo_cli.tone.stream_onnx import STATE_SHAPE
 
 # torch.jit.load is deprecated in torch 2.x but is what a libtorch C++ front-end mirrors
 pytestmark = pytest.mark.filterwarnings("ignore:`torch.jit:DeprecationWarning")
@@ -149,7 +150,7 @@ def _tone_frames(count: int, height: int, width: int) -> list[np.ndarray]:
 def _tone_run(path: Path, frames: list[np.ndarray], state: np.ndarray | None = None
               ) -> tuple[list[np.ndarray], np.ndarray]:
     run = _onnx_runner(path)
-    state = np.zeros((1, 3, 12, 16), np.float32) if state is None else state
+    state = np.zeros(STATE_SHAPE, np.float32) if state is None else state
     out = []
     for frame in frames:
         enhanced, state = run(frame[None, None], state)
@@ -170,18 +171,19 @@ def test_tone_export_streams_like_the_enhancer(name: str, tmp_path) -> None:
     onnx.checker.check_model(model, full_check=True)
     inputs = {i.name: [d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim]
               for i in model.graph.input}
-    assert inputs == {"image": [1, 1, "height", "width"], "state": [1, 3, 12, 16]}
+    assert inputs == {"image": [1, 1, "height", "width"], "state": list(STATE_SHAPE)}
     card, io = _metadata(out, "onnx")
     assert card["architecture"] == "tone-net" and io["profile"] == name.split("-")[-1]
 
-    # the C++ pattern at a size that is no multiple of the 64 x 48 view: 6 chained frames,
-    # then a reset (zeros) mid-stream, which must start over like a fresh enhancer
-    frames = _tone_frames(6, 101, 131)
+    # the C++ pattern at a size that is no multiple of the 64 x 48 view: 6 chained frames
+    # with the light dimmed to a quarter after the third, then a reset (zeros) mid-stream,
+    # which must start over like a fresh enhancer
+    frames = [f * (0.25 if t >= 3 else 1.0) for t, f in enumerate(_tone_frames(6, 101, 131))]
     enhancer = tone_enhancer(name)
     got, state = _tone_run(out, frames)
     for frame, enhanced in zip(frames, got, strict=True):
         np.testing.assert_allclose(enhanced, enhancer(frame), atol=1e-5)
-    assert state.shape == (1, 3, 12, 16) and np.abs(state).max() > 0
+    assert state.shape == STATE_SHAPE and np.abs(state).max() > 0
     enhancer.reset()
     restarted, _ = _tone_run(out, frames[3:4])
     np.testing.assert_allclose(restarted[0], enhancer(frames[3]), atol=1e-5)

@@ -21,9 +21,15 @@ from hdrvo_cli.degrade import degrade_image
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.modelfiles import VARIANTS, models_dir
 from hdrvo_cli.tone import train as tone_train
-from hdrvo_cli.tone.curve import LOW_H, LOW_W, apply_curve, low_view, noise_map
+from hdrvo_cli.tone.curve import KEY_DELTA, LOW_H, LOW_W, apply_curve, low_view, noise_map
 from hdrvo_cli.tone.data import CROP, collect_images, training_batch
-from hdrvo_cli.tone.enhancer import DEFAULT_PROFILE, PROFILES, ToneEnhancer, tone_enhancer
+from hdrvo_cli.tone.enhancer import (
+    DEFAULT_PROFILE,
+    DENOISE,
+    PROFILES,
+    ToneEnhancer,
+    tone_enhancer,
+)
 from hdrvo_cli.tone.forward import ToneForward, ensemble_onnx
 from hdrvo_cli.tone.model import ToneNet
 from hdrvo_cli.tone.train import ToneOptions, train_tone
@@ -316,19 +322,62 @@ def test_enhance_with_a_bad_npz_is_one_line(tmp_path, euroc_dir):
 
 def test_streaming_state_is_a_moving_average_that_resets():
     enhancer = ToneEnhancer(_random_net().arrays(), smoothing=0.5)
-    dark = np.full((96, 128), 0.05, np.float32)
-    bright = np.full((96, 128), 0.6, np.float32)
+    frames = {v: np.full((96, 128), v, np.float32) for v in (0.5, 0.55, 0.05)}
     forward = ToneForward(enhancer.members)
-    fresh_dark, fresh_bright = forward(low_view(dark)[0]), forward(low_view(bright)[0])
-    np.testing.assert_allclose(enhancer.grid(dark), fresh_dark)
-    np.testing.assert_allclose(enhancer.grid(bright), (fresh_dark + fresh_bright) / 2, atol=1e-6)
+    fresh = {v: forward(low_view(frame)[0]) for v, frame in frames.items()}
+    np.testing.assert_allclose(enhancer.grid(frames[0.5]), fresh[0.5])
+    # a small change of brightness (noise, a slow exposure change): the moving average
+    np.testing.assert_allclose(enhancer.grid(frames[0.55]), (fresh[0.5] + fresh[0.55]) / 2,
+                               atol=1e-6)
     for _ in range(30):
-        grid = enhancer.grid(bright)
-    np.testing.assert_allclose(grid, fresh_bright, atol=1e-6)  # converges to fresh: no drift
+        grid = enhancer.grid(frames[0.55])
+    np.testing.assert_allclose(grid, fresh[0.55], atol=1e-6)  # converges to fresh: no drift
+    # a light switched off (10x darker): the new frame's curves at once, no dip in between
+    np.testing.assert_allclose(enhancer.grid(frames[0.05]), fresh[0.05], atol=1e-6)
     enhancer.reset()
-    np.testing.assert_allclose(enhancer.grid(dark), fresh_dark)
+    np.testing.assert_allclose(enhancer.grid(frames[0.5]), fresh[0.5])
     with pytest.raises(HdrvoError):
         ToneEnhancer(enhancer.members, smoothing=0.0)
+
+
+def test_a_brightness_change_raises_the_new_frames_share():
+    """Between the moving average and a switch: the share grows with the log change."""
+    enhancer = ToneEnhancer(_random_net().arrays(), smoothing=0.5, light_change=0.4)
+    a, b = np.full((96, 128), 0.5, np.float32), np.full((96, 128), 0.35, np.float32)
+    forward = ToneForward(enhancer.members)
+    fresh_a, fresh_b = forward(low_view(a)[0]), forward(low_view(b)[0])
+    share = abs(np.log(0.35 + KEY_DELTA) - np.log(0.5 + KEY_DELTA)) / 0.4  # ~0.89
+    assert 0.5 < share < 1
+    enhancer.grid(a)
+    np.testing.assert_allclose(enhancer.grid(b), fresh_a + share * (fresh_b - fresh_a),
+                               atol=1e-5)
+
+
+def test_the_direct_profile_denoises_first():
+    net = _random_net(profiles=True)
+    rng = np.random.default_rng(4)
+    scene = cv2.resize(rng.random((12, 16), dtype=np.float32), (128, 96)) * 0.1
+    noisy = np.clip(scene + rng.normal(0, 0.01, scene.shape), 0, 1).astype(np.float32)
+    direct = ToneEnhancer(net.arrays(), profile="direct")
+    assert direct.denoise == DENOISE["direct"] > 0
+    assert ToneEnhancer(net.arrays(), profile="feature").denoise == 0
+    np.testing.assert_array_equal(direct.prefiltered(noisy),
+                                  cv2.GaussianBlur(noisy, (0, 0), DENOISE["direct"]))
+    plain = ToneEnhancer(net.arrays(), profile="direct", denoise=0)
+    np.testing.assert_array_equal(direct(noisy), plain(direct.prefiltered(noisy)))
+    # the output keeps less of the pixel noise: compare a second capture of the same scene
+    again = np.clip(scene + rng.normal(0, 0.01, scene.shape), 0, 1).astype(np.float32)
+
+    def capture_noise(enhancer: ToneEnhancer) -> float:
+        enhancer.reset()
+        first = enhancer(noisy)
+        enhancer.reset()
+        return float(np.abs(first - enhancer(again)).mean())
+
+    assert capture_noise(direct) < 0.5 * capture_noise(plain)
+    assert direct.settings() != plain.settings()  # the evaluation cache tells them apart
+    with pytest.raises(HdrvoError):
+        ToneEnhancer(net.arrays(), profile="direct", denoise=-1)
 
 
 def test_inference_does_not_import_torch():

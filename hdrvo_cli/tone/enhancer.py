@@ -12,15 +12,21 @@ import numpy as np
 from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
 from ..modelfiles import VARIANTS, models_dir, shipped_weights
-from .curve import LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
+from .curve import KEY_DELTA, LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
 from .forward import ToneForward
 from .weights import exposure_normalized, load_members, paddings
 
 NAME = "tone-net"
 SMOOTHING = 0.5  # share of a new frame's coefficients in the running grid
+# a change of the view's log-average brightness (natural log) from one frame to the next at
+# which the running grid takes the new frame's coefficients whole: a light switched, not noise
+LIGHT_CHANGE = 0.4
 # a network trained with profiles takes a noise tolerance: what the VO downstream wants
 PROFILES = {"direct": 0.0, "balanced": 0.5, "feature": 1.0}
 DEFAULT_PROFILE = "balanced"
+# Gaussian pre-filter (sigma, pixels) applied before the view and the curve, per profile: direct
+# VO wants the least noise, and a denoised frame lets the network keep contrast in the dark
+DENOISE = {"direct": 1.5, "balanced": 0.0, "feature": 0.0}
 
 
 class ToneEnhancer(Enhancer):
@@ -29,7 +35,9 @@ class ToneEnhancer(Enhancer):
     The recurrent state is the coefficient grid, an exponential moving average of each
     frame's prediction (``smoothing`` = weight of the new one; 1 = no memory). It is a
     convex combination of fresh predictions, so it cannot drift away from them; it restarts
-    on :meth:`reset` (the caller resets on a resolution change and ``--reset-every``).
+    on :meth:`reset` (the caller resets on a resolution change and ``--reset-every``). Where
+    the frame's log-average brightness jumps (a light switched), the new prediction's weight
+    rises to 1 at a change of ``light_change``, so the output does not dip for frames.
 
     ``members``: one network's parameters, or several (an ensemble of seeds), whose fresh
     grids are averaged. ``profile`` (a :data:`PROFILES` key; default ``balanced``) applies to
@@ -37,6 +45,8 @@ class ToneEnhancer(Enhancer):
     the most local contrast (ORB-SLAM). A network without profiles accepts only the default.
     A network trained with exposure normalization (its card says so) sees, and curves, each
     frame scaled to a fixed log-average brightness (:func:`curve.exposure_gain`).
+    ``denoise``: the sigma (pixels) of a Gaussian pre-filter applied to the frame before the
+    view and the curve (0: none; default: the profile's, :data:`DENOISE`).
     """
 
     name = NAME
@@ -44,7 +54,8 @@ class ToneEnhancer(Enhancer):
 
     def __init__(self, members: dict[str, np.ndarray] | Sequence[dict[str, np.ndarray]],
                  card: dict | None = None,
-                 smoothing: float = SMOOTHING, profile: str | None = None) -> None:
+                 smoothing: float = SMOOTHING, profile: str | None = None,
+                 denoise: float | None = None, light_change: float = LIGHT_CHANGE) -> None:
         if not 0.0 < smoothing <= 1.0:
             raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {smoothing}")
         if profile is not None and profile not in PROFILES:
@@ -66,6 +77,10 @@ class ToneEnhancer(Enhancer):
         if self.profile != DEFAULT_PROFILE:  # as the registry names it, for reports and logs
             self.name = f"{NAME}-{self.profile}"
         self.card, self.smoothing = card or {}, smoothing
+        self.denoise = DENOISE[self.profile] if denoise is None else denoise
+        if self.denoise < 0 or light_change <= 0:
+            raise HdrvoError("tone-net denoise must be >= 0 and light_change > 0")
+        self.light_change = light_change
         self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
@@ -73,6 +88,7 @@ class ToneEnhancer(Enhancer):
         self.paddings = pads * len(self.members) if len(pads) == 1 else pads
         self._forward = ToneForward(self.members, self.paddings)
         self._grid: np.ndarray | None = None
+        self._level = 0.0  # the last frame's log-average brightness
 
     def view(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         """The network's input for ``image`` and the exposure gain applied to it
@@ -86,23 +102,37 @@ class ToneEnhancer(Enhancer):
     def reset(self) -> None:
         self._grid = None
 
-    def _advance(self, view: np.ndarray) -> np.ndarray:
+    def settings(self) -> dict[str, float | str]:
+        return {"profile": self.profile, "smoothing": self.smoothing, "denoise": self.denoise,
+                "light_change": self.light_change}
+
+    def prefiltered(self, image: np.ndarray) -> np.ndarray:
+        """``image`` after the :attr:`denoise` pre-filter (``image`` itself at 0)."""
+        if self.denoise == 0:
+            return image
+        return cv2.GaussianBlur(image, (0, 0), self.denoise, borderType=cv2.BORDER_REFLECT_101)
+
+    def _advance(self, view: np.ndarray, gain: float) -> np.ndarray:
         fresh = self._forward(view)
+        level = float(np.log(view[0].mean() / gain + KEY_DELTA))
         if self._grid is None:
             self._grid = fresh
         else:
-            self._grid += self.smoothing * (fresh - self._grid)
+            weight = min(1.0, max(self.smoothing, abs(level - self._level) / self.light_change))
+            self._grid += weight * (fresh - self._grid)
+        self._level = level
         return self._grid
 
     def grid(self, image: np.ndarray) -> np.ndarray:
         """Advance the state with ``image`` and return the grid applied to it."""
-        return self._advance(self.view(image)[0])
+        return self._advance(*self.view(self.prefiltered(image)))
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         if image.ndim != 2:
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
+        image = self.prefiltered(image)
         view, gain = self.view(image)
-        return apply_curve(image, self._advance(view), gain)
+        return apply_curve(image, self._advance(view, gain), gain)
 
 
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,

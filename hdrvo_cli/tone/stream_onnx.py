@@ -4,11 +4,12 @@ One call of the graph is one call of :class:`hdrvo_cli.tone.enhancer.ToneEnhance
 (area-downsampled frame, its log, the noise channel; exposure normalization and the profile's
 noise tolerance where the weights have them), every member's network, the bounded and
 averaged coefficient grid, the running average over frames, and the tone curve at full
-resolution. Inputs and outputs:
+resolution, after the profile's denoising pre-filter where it has one. Inputs and outputs:
 
 - ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
-- ``state``: ``(1, 3, LOW_H / 4, LOW_W / 4)`` float32, the running grid: zeros for the first
-  frame (and after a reset or a resolution change), then the previous ``state_out``;
+- ``state``: ``(1, 4, LOW_H / 4, LOW_W / 4)`` float32, the running grid and (fourth channel,
+  constant) the last frame's log-average brightness: zeros for the first frame (and after a
+  reset or a resolution change), then the previous ``state_out``;
 - ``enhanced``: ``(1, 1, H, W)`` float32 in (0, 1); ``state_out``: the new running grid.
 
 The area downsampling is exact for any ``H, W`` (as OpenCV's ``INTER_AREA``), and so is the
@@ -20,6 +21,7 @@ nor the onnx package.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from .curve import (
@@ -43,7 +45,8 @@ from .forward import GRID_H, GRID_W, member_nodes
 from .onnx_writer import Node, model_bytes
 
 _FLOAT = 1  # TensorProto.FLOAT, for Cast
-STATE_SHAPE = (1, COEFFICIENTS, GRID_H, GRID_W)  # the running grid, in and out
+# the running grid and the last frame's log-average brightness, in and out
+STATE_SHAPE = (1, COEFFICIENTS + 1, GRID_H, GRID_W)
 
 
 class _Graph:
@@ -107,6 +110,21 @@ def _second_difference(g: _Graph, value: str, axis: int) -> str:
     return g.op("Add", g.op("Sub", shifted(0, -2), middle), shifted(2, np.iinfo(np.int64).max))
 
 
+def _gaussian_blur(g: _Graph, image: str, sigma: float) -> str:
+    """``image`` ``(1, 1, H, W)`` blurred as ``cv2.GaussianBlur(image, (0, 0), sigma)`` on
+    float32 (kernel size ``8 sigma + 1``, reflected borders): one row and one column
+    convolution."""
+    size = int(round(sigma * 8 + 1)) | 1
+    kernel = cv2.getGaussianKernel(size, sigma, cv2.CV_32F).ravel()
+    half = size // 2
+    padded = g.op("Pad", image, g.const("blur_pads", [0, 0, half, half, 0, 0, half, half]),
+                  mode="reflect")
+    rows = g.op("Conv", padded, g.const("blur_row", kernel.reshape(1, 1, 1, size)),
+                kernel_shape=[1, size])
+    return g.op("Conv", rows, g.const("blur_column", kernel.reshape(1, 1, size, 1)),
+                kernel_shape=[size, 1])
+
+
 def _bounded_mean(g: _Graph, raw: str, members: int) -> str:
     """``(1, 3 K, h, w)`` raw heads -> ``(1, 3, h, w)``: each member's ``gamma`` and ``eps``
     bounded by sigmoids (as :func:`curve.bound_coefficients`), then the members' mean."""
@@ -126,9 +144,10 @@ def _bounded_mean(g: _Graph, raw: str, members: int) -> str:
 
 def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) -> bytes:
     """The ONNX model of one streaming step of ``enhancer`` (its members, profile, exposure
-    normalization and smoothing; see the module docstring), with ``metadata`` as its
-    ``metadata_props``."""
+    normalization, pre-filter and smoothing; see the module docstring), with ``metadata`` as
+    its ``metadata_props``."""
     g = _Graph()
+    image = _gaussian_blur(g, "image", enhancer.denoise) if enhancer.denoise else "image"
     shape = g.op("Shape", "image")
     height = g.op("Gather", shape, g.const("axis2", 2), axis=0)
     width = g.op("Gather", shape, g.const("axis3", 3), axis=0)
@@ -138,15 +157,16 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     def area(image: str) -> str:
         return g.op("MatMul", g.op("MatMul", rows, image), cols_t)
 
-    small = area("image")
-    response = g.op("Pad", "image", g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
+    small = area(image)
+    level = g.op("Log", g.op("Add", g.op("ReduceMean", small, keepdims=0),
+                             g.const("key_delta", KEY_DELTA)))
+    response = g.op("Pad", image, g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
     for axis in (2, 3):  # NOISE_KERNEL is [1, -2, 1] down the rows times across the columns
         response = _second_difference(g, response, axis)
     noise = g.op("Mul", area(g.op("Abs", response)), g.const("noise_scale", NOISE_SCALE))
-    frame = "image"
+    frame = image
     if enhancer.normalized:
-        log_mean = g.op("ReduceMean", g.op("Log", g.op("Add", small, g.const("key_delta",
-                                                                            KEY_DELTA))),
+        log_mean = g.op("ReduceMean", g.op("Log", g.op("Add", small, "key_delta")),
                         axes=[2, 3], keepdims=1)
         gain = g.op("Clip", g.op("Div", g.const("key", KEY), g.op("Exp", log_mean)),
                     g.const("gain_min", GAIN_MIN), g.const("gain_max", GAIN_MAX))
@@ -160,12 +180,22 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     raw = member_nodes(enhancer.members, enhancer.paddings, g.nodes, g.initializers)
     fresh = _bounded_mean(g, raw, len(enhancer.members))
 
-    # the running grid: the fresh one where the state is all zeros, else the moving average
+    # the running grid: the fresh one where the state is all zeros, else the moving average,
+    # whose share of the fresh grid rises to 1 with the change of brightness (a light switch)
     started = g.op("Cast", g.op("Greater", g.op("ReduceMax", g.op("Abs", "state"), keepdims=0),
                                 g.const("zerof", 0.0)), to=_FLOAT)
+    old = g.op("Slice", "state", g.const("from0", [0]), g.const("to3", [COEFFICIENTS]),
+               g.const("axis1", [1]))
+    last = g.op("ReduceMax", g.op("Slice", "state", g.const("to3", [COEFFICIENTS]),
+                                  g.const("to4", [COEFFICIENTS + 1]), "axis1"), keepdims=0)
+    change = g.op("Div", g.op("Abs", g.op("Sub", level, last)),
+                  g.const("light_change", enhancer.light_change))
+    weight = g.op("Clip", change, g.const("smoothing", enhancer.smoothing), "onef")
     share = g.op("Sub", g.const("onef", 1.0),
-                 g.op("Mul", started, g.const("memory", 1.0 - enhancer.smoothing)))
-    grid = g.op("Add", "state", g.op("Mul", share, g.op("Sub", fresh, "state")), out="state_out")
+                 g.op("Mul", started, g.op("Sub", "onef", weight)))
+    grid = g.op("Add", old, g.op("Mul", share, g.op("Sub", fresh, old)))
+    levels = g.op("Expand", level, g.const("level_shape", [1, 1, GRID_H, GRID_W]))
+    g.op("Concat", grid, levels, axis=1, out="state_out")
 
     up = g.op("MatMul", g.op("MatMul", _linear_weights(g, height, GRID_H), grid),
               g.op("Transpose", _linear_weights(g, width, GRID_W), perm=[1, 0]))
@@ -189,9 +219,12 @@ def io_description(enhancer: ToneEnhancer) -> dict:
                    "state": f"{state}: zeros at the first frame, after a reset and when the "
                             "frame size changes, else the previous state_out"},
         "outputs": {"enhanced": "(1, 1, H, W) float32 in (0, 1)",
-                    "state_out": f"{state}: the running coefficient grid (beta, gamma, eps)"},
+                    "state_out": f"{state}: the running coefficient grid (beta, gamma, eps) "
+                                 "and the frame's log-average brightness"},
         "state_shape": list(STATE_SHAPE),
         "profile": enhancer.profile,
         "smoothing": enhancer.smoothing,
+        "light_change": enhancer.light_change,
+        "denoise_sigma": enhancer.denoise,
         "members": len(enhancer.members),
     }
