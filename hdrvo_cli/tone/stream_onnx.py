@@ -10,7 +10,7 @@ resolution, after the profile's denoising pre-filter where it has one. Inputs an
 - ``state``: ``(1, 4, LOW_H / 4, LOW_W / 4)`` float32, the running grid and (fourth channel,
   constant) the last frame's log-average brightness: zeros for the first frame (and after a
   reset or a resolution change), then the previous ``state_out``;
-- ``enhanced``: ``(1, 1, H, W)`` float32 in (0, 1); ``state_out``: the new running grid.
+- ``enhanced``: ``(1, 1, H, W)`` float32 in (0, 1); ``state_out``: the new state.
 
 The area downsampling is exact for any ``H, W`` (as OpenCV's ``INTER_AREA``), and so is the
 bilinear upsampling of the grid (as ``INTER_LINEAR``): each is two matrix products with
