@@ -110,8 +110,9 @@ def test_inference_matches_the_torch_model_with_profiles(profile):
     image = np.random.default_rng(2).random((192, 256), dtype=np.float32)
     enhancer = ToneEnhancer(net.arrays(), profile=profile)
     tolerance = torch.tensor([PROFILES[profile]])
+    seen = enhancer.prefiltered(image)  # the profile's pre-filter comes before the network
     with torch.no_grad():
-        y_torch, grid = net(torch.from_numpy(image)[None, None], tolerance)
+        y_torch, grid = net(torch.from_numpy(seen)[None, None], tolerance)
     np.testing.assert_allclose(enhancer.grid(image), grid[0].numpy(), atol=2e-5)
     enhancer.reset()
     np.testing.assert_allclose(enhancer(image), y_torch[0, 0].numpy(), atol=2e-5)
