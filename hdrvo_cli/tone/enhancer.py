@@ -18,8 +18,8 @@ from .weights import exposure_normalized, load_members, paddings
 
 NAME = "tone-net"
 SMOOTHING = 0.5  # share of a new frame's coefficients in the running grid
-# a change of the view's log-average brightness (natural log) from one frame to the next at
-# which the running grid takes the new frame's coefficients whole: a light switched, not noise
+# a change of the log of the view's mean brightness from one frame to the next at which
+# the running grid takes the new frame's coefficients whole: a light switched, not noise
 LIGHT_CHANGE = 0.4
 # a network trained with profiles takes a noise tolerance: what the VO downstream wants
 PROFILES = {"direct": 0.0, "balanced": 0.5, "feature": 1.0}
@@ -36,7 +36,7 @@ class ToneEnhancer(Enhancer):
     frame's prediction (``smoothing`` = weight of the new one; 1 = no memory). It is a
     convex combination of fresh predictions, so it cannot drift away from them; it restarts
     on :meth:`reset` (the caller resets on a resolution change and ``--reset-every``). Where
-    the frame's log-average brightness jumps (a light switched), the new prediction's weight
+    the log of the frame's mean brightness jumps (a light switched), the new prediction's weight
     rises to 1 at a change of ``light_change``, so the output does not dip for frames.
 
     ``members``: one network's parameters, or several (an ensemble of seeds), whose fresh
@@ -88,7 +88,7 @@ class ToneEnhancer(Enhancer):
         self.paddings = pads * len(self.members) if len(pads) == 1 else pads
         self._forward = ToneForward(self.members, self.paddings)
         self._grid: np.ndarray | None = None
-        self._level = 0.0  # the last frame's log-average brightness
+        self._level = 0.0  # the log of the last frame's mean brightness
 
     def view(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         """The network's input for ``image`` and the exposure gain applied to it

@@ -8,7 +8,7 @@ resolution, after the profile's denoising pre-filter where it has one. Inputs an
 
 - ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
 - ``state``: ``(1, 4, LOW_H / 4, LOW_W / 4)`` float32, the running grid and (fourth channel,
-  constant) the last frame's log-average brightness: zeros for the first frame (and after a
+  constant) the log of the last frame's mean brightness: zeros for the first frame (and after a
   reset or a resolution change), then the previous ``state_out``;
 - ``enhanced``: ``(1, 1, H, W)`` float32 in (0, 1); ``state_out``: the new state.
 
@@ -45,7 +45,7 @@ from .forward import GRID_H, GRID_W, member_nodes
 from .onnx_writer import Node, model_bytes
 
 _FLOAT = 1  # TensorProto.FLOAT, for Cast
-# the running grid and the last frame's log-average brightness, in and out
+# the running grid and the log of the last frame's mean brightness, in and out
 STATE_SHAPE = (1, COEFFICIENTS + 1, GRID_H, GRID_W)
 
 
@@ -220,7 +220,7 @@ def io_description(enhancer: ToneEnhancer) -> dict:
                             "frame size changes, else the previous state_out"},
         "outputs": {"enhanced": "(1, 1, H, W) float32 in (0, 1)",
                     "state_out": f"{state}: the running coefficient grid (beta, gamma, eps) "
-                                 "and the frame's log-average brightness"},
+                                 "and the log of the frame's mean brightness"},
         "state_shape": list(STATE_SHAPE),
         "profile": enhancer.profile,
         "smoothing": enhancer.smoothing,
