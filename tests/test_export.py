@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import onnx
 import onnxruntime
@@ -197,8 +198,9 @@ def test_tone_export_bakes_the_profile_in(tmp_path) -> None:
     for name in ("tone-net-direct", "tone-net-feature"):
         export_model(name, tmp_path / f"{name}.onnx", check=False)
         outputs[name] = _tone_run(tmp_path / f"{name}.onnx", frames)[0][0]
-    # feature VO's profile passes on more local contrast in the dark
-    assert outputs["tone-net-feature"].std() > outputs["tone-net-direct"].std()
+    # feature VO's profile passes on the fine detail that direct VO's pre-filter blurs away
+    detail = {name: cv2.Laplacian(out, -1).std() for name, out in outputs.items()}
+    assert detail["tone-net-feature"] > 4 * detail["tone-net-direct"]
 
 
 def test_tone_export_of_a_weights_file(tmp_path) -> None:

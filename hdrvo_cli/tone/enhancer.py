@@ -13,6 +13,7 @@ from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
 from ..modelfiles import VARIANTS, models_dir, shipped_weights
 from .curve import KEY_DELTA, LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
+from .denoise import gaussian_denoise, guided_denoise
 from .forward import ToneForward
 from .weights import exposure_normalized, load_members, paddings
 
@@ -27,6 +28,9 @@ DEFAULT_PROFILE = "balanced"
 # Gaussian pre-filter (sigma, pixels) applied before the view and the curve, per profile: direct
 # VO wants the least noise, and a denoised frame lets the network keep contrast in the dark
 DENOISE = {"direct": 1.5, "balanced": 0.0, "feature": 0.0}
+# guided pre-filter (strength: its regularization in units of the frame's noise level) per
+# profile: feature VO wants its corners kept and the noise between them gone
+GUIDED = {"direct": 0.0, "balanced": 0.0, "feature": 1.0}
 
 
 class ToneEnhancer(Enhancer):
@@ -46,7 +50,9 @@ class ToneEnhancer(Enhancer):
     A network trained with exposure normalization (its card says so) sees, and curves, each
     frame scaled to a fixed log-average brightness (:func:`curve.exposure_gain`).
     ``denoise``: the sigma (pixels) of a Gaussian pre-filter applied to the frame before the
-    view and the curve (0: none; default: the profile's, :data:`DENOISE`).
+    view and the curve (0: none; default: the profile's, :data:`DENOISE`); ``guided``: the
+    strength of a noise-scaled guided pre-filter after it (:func:`denoise.guided_denoise`;
+    0: none; default: the profile's, :data:`GUIDED`).
     """
 
     name = NAME
@@ -55,7 +61,8 @@ class ToneEnhancer(Enhancer):
     def __init__(self, members: dict[str, np.ndarray] | Sequence[dict[str, np.ndarray]],
                  card: dict | None = None,
                  smoothing: float = SMOOTHING, profile: str | None = None,
-                 denoise: float | None = None, light_change: float = LIGHT_CHANGE) -> None:
+                 denoise: float | None = None, guided: float | None = None,
+                 light_change: float = LIGHT_CHANGE) -> None:
         if not 0.0 < smoothing <= 1.0:
             raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {smoothing}")
         if profile is not None and profile not in PROFILES:
@@ -78,8 +85,9 @@ class ToneEnhancer(Enhancer):
             self.name = f"{NAME}-{self.profile}"
         self.card, self.smoothing = card or {}, smoothing
         self.denoise = DENOISE[self.profile] if denoise is None else denoise
-        if self.denoise < 0 or light_change <= 0:
-            raise HdrvoError("tone-net denoise must be >= 0 and light_change > 0")
+        self.guided = GUIDED[self.profile] if guided is None else guided
+        if self.denoise < 0 or self.guided < 0 or light_change <= 0:
+            raise HdrvoError("tone-net denoise and guided must be >= 0 and light_change > 0")
         self.light_change = light_change
         self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
@@ -104,13 +112,16 @@ class ToneEnhancer(Enhancer):
 
     def settings(self) -> dict[str, float | str]:
         return {"profile": self.profile, "smoothing": self.smoothing, "denoise": self.denoise,
-                "light_change": self.light_change}
+                "guided": self.guided, "light_change": self.light_change}
 
     def prefiltered(self, image: np.ndarray) -> np.ndarray:
-        """``image`` after the :attr:`denoise` pre-filter (``image`` itself at 0)."""
-        if self.denoise == 0:
-            return image
-        return cv2.GaussianBlur(image, (0, 0), self.denoise, borderType=cv2.BORDER_REFLECT_101)
+        """``image`` after the :attr:`denoise` and :attr:`guided` pre-filters (``image``
+        itself where both are 0)."""
+        if self.denoise:
+            image = gaussian_denoise(image, self.denoise)
+        if self.guided:
+            image = guided_denoise(image, self.guided)
+        return image
 
     def _advance(self, view: np.ndarray, gain: float) -> np.ndarray:
         fresh = self._forward(view)

@@ -4,7 +4,7 @@ One call of the graph is one call of :class:`hdrvo_cli.tone.enhancer.ToneEnhance
 (area-downsampled frame, its log, the noise channel; exposure normalization and the profile's
 noise tolerance where the weights have them), every member's network, the bounded and
 averaged coefficient grid, the running average over frames, and the tone curve at full
-resolution, after the profile's denoising pre-filter where it has one. Inputs and outputs:
+resolution, after the profile's denoising pre-filters where it has them. Inputs and outputs:
 
 - ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
 - ``state``: ``(1, 4, LOW_H / 4, LOW_W / 4)`` float32, the running grid and (fourth channel,
@@ -125,6 +125,32 @@ def _gaussian_blur(g: _Graph, image: str, sigma: float) -> str:
                 kernel_shape=[size, 1])
 
 
+def _box3(g: _Graph, image: str) -> str:
+    """``(1, 1, H, W)`` -> its 3 x 3 box mean, reflected borders (``cv2.boxFilter``)."""
+    padded = g.op("Pad", image, g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
+    return g.op("AveragePool", padded, kernel_shape=[3, 3])
+
+
+def _noise_response(g: _Graph, image: str) -> str:
+    """``image`` convolved with :data:`curve.NOISE_KERNEL`, reflected borders, same size."""
+    response = g.op("Pad", image, g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
+    for axis in (2, 3):  # NOISE_KERNEL is [1, -2, 1] down the rows times across the columns
+        response = _second_difference(g, response, axis)
+    return g.op("Abs", response)
+
+
+def _guided_denoise(g: _Graph, image: str, strength: float) -> str:
+    """``image`` ``(1, 1, H, W)`` filtered as :func:`denoise.guided_denoise` (3 x 3 windows)."""
+    noise = g.op("Mul", g.op("ReduceMean", _noise_response(g, image), keepdims=0),
+                 g.const("guided_scale", NOISE_SCALE * strength))
+    eps = g.op("Add", g.op("Mul", noise, noise), g.const("guided_floor", 1e-12))
+    mean = _box3(g, image)
+    var = g.op("Sub", _box3(g, g.op("Mul", image, image)), g.op("Mul", mean, mean))
+    a = g.op("Div", var, g.op("Add", var, eps))
+    b = g.op("Sub", mean, g.op("Mul", a, mean))
+    return g.op("Add", g.op("Mul", _box3(g, a), image), _box3(g, b))
+
+
 def _bounded_mean(g: _Graph, raw: str, members: int) -> str:
     """``(1, 3 K, h, w)`` raw heads -> ``(1, 3, h, w)``: each member's ``gamma`` and ``eps``
     bounded by sigmoids (as :func:`curve.bound_coefficients`), then the members' mean."""
@@ -148,6 +174,8 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     its ``metadata_props``."""
     g = _Graph()
     image = _gaussian_blur(g, "image", enhancer.denoise) if enhancer.denoise else "image"
+    if enhancer.guided:
+        image = _guided_denoise(g, image, enhancer.guided)
     shape = g.op("Shape", "image")
     height = g.op("Gather", shape, g.const("axis2", 2), axis=0)
     width = g.op("Gather", shape, g.const("axis3", 3), axis=0)
@@ -160,10 +188,7 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     small = area(image)
     level = g.op("Log", g.op("Add", g.op("ReduceMean", small, keepdims=0),
                              g.const("key_delta", KEY_DELTA)))
-    response = g.op("Pad", image, g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
-    for axis in (2, 3):  # NOISE_KERNEL is [1, -2, 1] down the rows times across the columns
-        response = _second_difference(g, response, axis)
-    noise = g.op("Mul", area(g.op("Abs", response)), g.const("noise_scale", NOISE_SCALE))
+    noise = g.op("Mul", area(_noise_response(g, image)), g.const("noise_scale", NOISE_SCALE))
     frame = image
     if enhancer.normalized:
         log_mean = g.op("ReduceMean", g.op("Log", g.op("Add", small, "key_delta")),
@@ -226,5 +251,6 @@ def io_description(enhancer: ToneEnhancer) -> dict:
         "smoothing": enhancer.smoothing,
         "light_change": enhancer.light_change,
         "denoise_sigma": enhancer.denoise,
+        "guided_strength": enhancer.guided,
         "members": len(enhancer.members),
     }

@@ -1,0 +1,51 @@
+"""tone-net's pre-filters, applied to a frame before its view and its curve: every function
+takes and returns an ``(H, W)`` float32 [0, 1] frame (OpenCV, reflected borders).
+
+- :func:`gaussian_denoise` removes the most noise and the finest detail with it (for direct
+  VO, which tracks on an image pyramid).
+- :func:`guided_denoise` is a self-guided filter (He, Sun & Tang, *Guided Image Filtering*,
+  ECCV 2010) whose regularization is set by the frame's own noise level: windows whose
+  variance is near the noise variance are flattened, windows with stronger structure
+  (edges, corners, texture above the noise) pass nearly unchanged. For feature VO, which
+  needs the corners and not the noise.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .curve import NOISE_KERNEL, NOISE_SCALE
+
+BORDER = cv2.BORDER_REFLECT_101
+GUIDED_RADIUS = 1  # the guided filter's windows are 3 x 3
+
+
+def frame_noise(image: np.ndarray) -> float:
+    """``(H, W)`` float32 [0, 1] -> the frame's noise standard deviation in [0, 1] units
+    (Immerkaer's estimator over the whole frame, reflected borders)."""
+    response = cv2.filter2D(image, -1, NOISE_KERNEL, borderType=BORDER)
+    return float(cv2.norm(response, cv2.NORM_L1)) / image.size * NOISE_SCALE
+
+
+def gaussian_denoise(image: np.ndarray, sigma: float) -> np.ndarray:
+    """``image`` blurred by a Gaussian of ``sigma`` pixels (kernel size ``8 sigma + 1``)."""
+    return cv2.GaussianBlur(image, (0, 0), sigma, borderType=BORDER)
+
+
+def _box(image: np.ndarray, radius: int) -> np.ndarray:
+    return cv2.boxFilter(image, -1, (2 * radius + 1, 2 * radius + 1), borderType=BORDER)
+
+
+def guided_denoise(image: np.ndarray, strength: float,
+                   radius: int = GUIDED_RADIUS) -> np.ndarray:
+    """``image`` filtered by itself as guide, with regularization
+    ``(strength * frame_noise(image))**2``: per window ``a = var / (var + eps)`` keeps
+    structure (``a`` near 1) and flattens noise (``a`` near ``1 / (1 + strength**2)``),
+    ``b = (1 - a) * mean``; the output is ``mean(a) * image + mean(b)``."""
+    eps = (strength * frame_noise(image)) ** 2 + 1e-12
+    mean = _box(image, radius)
+    var = _box(image * image, radius) - mean * mean
+    a = var / (var + eps)
+    b = mean - a * mean
+    return _box(a, radius) * image + _box(b, radius)
