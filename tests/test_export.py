@@ -177,9 +177,10 @@ def test_tone_export_streams_like_the_enhancer(name: str, tmp_path) -> None:
     assert card["architecture"] == "tone-net" and io["profile"] == name.split("-")[-1]
 
     # the C++ pattern at a size that is no multiple of the 64 x 48 view: 6 chained frames
-    # with the light dimmed to a quarter after the third, then a reset (zeros) mid-stream,
-    # which must start over like a fresh enhancer
-    frames = [f * (0.25 if t >= 3 else 1.0) for t, f in enumerate(_tone_frames(6, 101, 131))]
+    # with an exposure step (x0.8) after the first and the light dimmed to a quarter after
+    # the third, then a reset (zeros) mid-stream, which must start over like a fresh enhancer
+    scale = (1.0, 0.8, 0.8, 0.25, 0.25, 0.25)
+    frames = [f * s for f, s in zip(_tone_frames(6, 101, 131), scale, strict=True)]
     enhancer = tone_enhancer(name)
     got, state = _tone_run(out, frames)
     for frame, enhanced in zip(frames, got, strict=True):

@@ -59,12 +59,18 @@ def layer_channels(width: int, view_channels: int) -> dict[str, tuple[int, int]]
             "head": (wide, COEFFICIENTS)}
 
 
+def noise_response(image: np.ndarray) -> np.ndarray:
+    """``(H, W)`` float32 -> ``|image * NOISE_KERNEL|`` (reflected borders), whose mean over
+    a region times ``NOISE_SCALE`` is Immerkaer's noise estimate there."""
+    response = cv2.filter2D(image, -1, NOISE_KERNEL, borderType=cv2.BORDER_REFLECT_101)
+    return np.abs(response, out=response)
+
+
 def noise_map(image: np.ndarray) -> np.ndarray:
     """``(H, W)`` float32 [0, 1] -> ``(LOW_H, LOW_W)`` float32 >= 0: the local noise standard
     deviation (Immerkaer's estimator, reflected borders, area-averaged to the view)."""
-    response = cv2.filter2D(image, -1, NOISE_KERNEL, borderType=cv2.BORDER_REFLECT_101)
-    np.abs(response, out=response)
-    return cv2.resize(response, (LOW_W, LOW_H), interpolation=cv2.INTER_AREA) * NOISE_SCALE
+    return cv2.resize(noise_response(image), (LOW_W, LOW_H),
+                      interpolation=cv2.INTER_AREA) * NOISE_SCALE
 
 
 def exposure_gain(small: np.ndarray) -> float:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .curve import NOISE_KERNEL, NOISE_SCALE
+from .curve import NOISE_SCALE, noise_response
 
 BORDER = cv2.BORDER_REFLECT_101
 GUIDED_RADIUS = 1  # the guided filter's windows are 3 x 3
@@ -24,8 +24,7 @@ GUIDED_RADIUS = 1  # the guided filter's windows are 3 x 3
 def frame_noise(image: np.ndarray) -> float:
     """``(H, W)`` float32 [0, 1] -> the frame's noise standard deviation in [0, 1] units
     (Immerkaer's estimator over the whole frame, reflected borders)."""
-    response = cv2.filter2D(image, -1, NOISE_KERNEL, borderType=BORDER)
-    return float(cv2.norm(response, cv2.NORM_L1)) / image.size * NOISE_SCALE
+    return float(noise_response(image).mean()) * NOISE_SCALE
 
 
 def gaussian_denoise(image: np.ndarray, sigma: float) -> np.ndarray:
