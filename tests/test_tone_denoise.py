@@ -50,8 +50,7 @@ def test_frame_noise_is_immerkaers_estimator(shape):
 
 
 def test_frame_noise_reads_the_noise_of_a_flat_frame():
-    _, noisy = _noisy_scene(0.02)
-    flat = np.clip(0.4 + np.random.default_rng(2).normal(0, 0.02, noisy.shape), 0, 1)
+    flat = np.clip(0.4 + np.random.default_rng(2).normal(0, 0.02, (96, 128)), 0, 1)
     assert frame_noise(flat.astype(np.float32)) == pytest.approx(0.02, rel=0.05)
     assert frame_noise(np.full((40, 40), 0.3, np.float32)) == 0
 

@@ -18,7 +18,7 @@ import numpy as np
 from .curve import NOISE_SCALE, noise_response
 
 BORDER = cv2.BORDER_REFLECT_101
-GUIDED_RADIUS = 1  # the guided filter's windows are 3 x 3
+WINDOW = (3, 3)  # the guided filter's windows (the ONNX export writes the same)
 
 
 def frame_noise(image: np.ndarray) -> float:
@@ -32,19 +32,18 @@ def gaussian_denoise(image: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(image, (0, 0), sigma, borderType=BORDER)
 
 
-def _box(image: np.ndarray, radius: int) -> np.ndarray:
-    return cv2.boxFilter(image, -1, (2 * radius + 1, 2 * radius + 1), borderType=BORDER)
+def _box(image: np.ndarray) -> np.ndarray:
+    return cv2.boxFilter(image, -1, WINDOW, borderType=BORDER)
 
 
-def guided_denoise(image: np.ndarray, strength: float,
-                   radius: int = GUIDED_RADIUS) -> np.ndarray:
-    """``image`` filtered by itself as guide, with regularization
+def guided_denoise(image: np.ndarray, strength: float) -> np.ndarray:
+    """``image`` filtered by itself as guide over 3 x 3 windows, with regularization
     ``(strength * frame_noise(image))**2``: per window ``a = var / (var + eps)`` keeps
     structure (``a`` near 1) and flattens noise (``a`` near ``1 / (1 + strength**2)``),
     ``b = (1 - a) * mean``; the output is ``mean(a) * image + mean(b)``."""
     eps = (strength * frame_noise(image)) ** 2 + 1e-12
-    mean = _box(image, radius)
-    var = _box(image * image, radius) - mean * mean
+    mean = _box(image)
+    var = _box(image * image) - mean * mean
     a = var / (var + eps)
     b = mean - a * mean
-    return _box(a, radius) * image + _box(b, radius)
+    return _box(a) * image + _box(b)

@@ -125,15 +125,19 @@ def _gaussian_blur(g: _Graph, image: str, sigma: float) -> str:
                 kernel_shape=[size, 1])
 
 
+def _reflect1(g: _Graph, image: str) -> str:
+    """``(1, 1, H, W)`` padded by one reflected pixel on every side (``BORDER_REFLECT_101``)."""
+    return g.op("Pad", image, g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
+
+
 def _box3(g: _Graph, image: str) -> str:
     """``(1, 1, H, W)`` -> its 3 x 3 box mean, reflected borders (``cv2.boxFilter``)."""
-    padded = g.op("Pad", image, g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
-    return g.op("AveragePool", padded, kernel_shape=[3, 3])
+    return g.op("AveragePool", _reflect1(g, image), kernel_shape=[3, 3])
 
 
 def _noise_response(g: _Graph, image: str) -> str:
     """``image`` convolved with :data:`curve.NOISE_KERNEL`, reflected borders, same size."""
-    response = g.op("Pad", image, g.const("pads", [0, 0, 1, 1, 0, 0, 1, 1]), mode="reflect")
+    response = _reflect1(g, image)
     for axis in (2, 3):  # NOISE_KERNEL is [1, -2, 1] down the rows times across the columns
         response = _second_difference(g, response, axis)
     return g.op("Abs", response)
