@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import HdrvoError
 from ..modelfiles import VARIANTS
+from .heap import keep_freed_buffers
 
 
 class Enhancer:
@@ -76,8 +77,10 @@ def create_enhancer(model: str, **options) -> Enhancer:
 
     ``options`` are passed to the factory (e.g. ``clip_limit`` and ``tiles`` for ``clahe``,
     ``device`` and ``precision`` for networks). Network factories receive ``model`` as their
-    first argument. Unknown names raise :class:`HdrvoError` listing the valid ones.
+    first argument. Unknown names raise :class:`HdrvoError` listing the valid ones. Sets the
+    process's allocator to keep freed frame-sized buffers (:func:`heap.keep_freed_buffers`).
     """
+    keep_freed_buffers()
     if model in _FACTORIES:
         factory = _resolve(_FACTORIES[model])
         if _FACTORIES[model] in (_PATH_FACTORY, _NPZ_FACTORY):  # named networks
