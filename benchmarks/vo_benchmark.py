@@ -103,8 +103,8 @@ def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str], set[s
             todo = [m for m in (args.update if update else methods) if m not in skip]
             target = _share_cache(out, sub / "update") if update else sub
             evaluate([path], target, methods=todo, degradations=degradations, vo=system,
-                     trials=args.trials.get(system), jobs=args.jobs, timeout=args.timeout,
-                     overwrite=True, **options)
+                     trials=args.trials[system], dithers=args.dithers[system], jobs=args.jobs,
+                     timeout=args.timeout, overwrite=True, **options)
             if target is not sub:
                 _merge(sub / "results.json", target / "results.json", todo)
         merged: dict = {"cells": [], "sequences": [], "seconds": 0.0}
@@ -113,6 +113,7 @@ def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str], set[s
             merged["cells"] += data["cells"]
             merged["sequences"] += data["sequences"]
             merged["vo"], merged["trials"] = data["vo"], data["trials"]
+            merged["dithers"] = data.get("dithers", 0)
         merged["seconds"] = round(time.monotonic() - started, 1)
         results[system] = merged
     return results
@@ -168,8 +169,10 @@ def tables(results: dict, methods: list[str]) -> tuple[str, list[list]]:
     lines, csv_rows = [], [["vo", "sequence", "method", "ate_percent", "tracked_percent"]]
     for system, data in results.items():
         sequences = [s["name"] for s in data["sequences"]]
+        inputs = (f" on the frames and {data['dithers']} one-level dither(s) of them"
+                  if data.get("dithers") else "")
         lines += [f"**{LABELS[system]}** ({data['vo']['note']}; median of {data['trials']} "
-                  "trial(s); cells ATE % of path length / % frames tracked)", "",
+                  f"trial(s){inputs}; cells ATE % of path length / % frames tracked)", "",
                   "| sequence | " + " | ".join(methods) + " |",
                   "|---|" + "---|" * len(methods)]
         for seq in sequences:
@@ -262,6 +265,11 @@ def main() -> None:
                              "tracked %% vary from run to run)")
     parser.add_argument("--orb-trials", type=int, default=5,
                         help="ORB-SLAM3 runs per cell, median taken")
+    for system, flag in (("dso", "--dso-dithers"), ("orbslam3", "--orb-dithers")):
+        parser.add_argument(flag, type=int, default=0, dest=f"dithers_{system}",
+                            help=f"also run the {LABELS[system]} trials on this many copies of "
+                                 "each cell's frames with a random 5 %% of the pixels one gray "
+                                 "level up or down (hdrvo_cli.vo.dither)")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=300.0)
     parser.add_argument("--judge", type=_judged, metavar="METHOD|VO=METHOD,...",
@@ -276,6 +284,7 @@ def main() -> None:
     args = parser.parse_args()
     args.vo = [v.strip() for v in args.vo.split(",") if v.strip()]
     args.trials = {"dso": args.dso_trials, "orbslam3": args.orb_trials}
+    args.dithers = {system: getattr(args, f"dithers_{system}") for system in SYSTEMS}
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     log_to_stderr()
     started = time.monotonic()

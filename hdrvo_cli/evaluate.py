@@ -50,6 +50,7 @@ from .modelfiles import shipped_weights
 from .progress import progress_bar
 from .vo.ate import AteResult, ate, tracked_mask
 from .vo.calib import Intrinsics, find_calibration, sequence_intrinsics
+from .vo.dither import SHARE, dither, dither_rng
 from .vo.frontend import MAX_CORNERS, MIN_INLIERS, RATIO, frontend_metrics
 from .vo.plots import contact_sheet, tracking_plot, trajectory_plot
 from .vo.runner import VoInput, VoJob, VoRun, run_jobs, write_vo_input
@@ -142,6 +143,7 @@ class EvaluationReport:
     system: VoSystem | None
     ground_truth: bool
     trials: int = 1
+    dithers: int = 0
 
     @property
     def vo(self) -> bool:
@@ -152,7 +154,13 @@ class EvaluationReport:
         """The line printed under the tables: how to read them, and which VO ran how."""
         text = DEFAULT_METRICS_NOTE.format(out=self.out)
         if self.system is not None:
-            text += f"\n{self.system.note}; median of {self.trials} trial(s) per cell."
+            text += f"\n{self.system.note}; median of {self.trials} trial(s) per cell"
+            if self.dithers:
+                text += (
+                    f" on the frames and on each of {self.dithers} dither(s) (a random "
+                    f"{SHARE:.0%} of the pixels one gray level up or down)"
+                )
+            text += "."
         return text
 
     def metrics(self) -> list[str]:
@@ -356,10 +364,16 @@ def _frontend(enhanced: _Cache, spec: SequenceSpec, label: str) -> tuple[dict, l
     return summary, inliers
 
 
-def _vo_input(folder: Path, spec: SequenceSpec, dst: Path, fps: float) -> VoInput:
+def _vo_input(folder: Path, spec: SequenceSpec, dst: Path, fps: float, draw: int = 0) -> VoInput:
+    """The VO input folder of one cell: the enhanced frames, or (``draw`` >= 1) a dither of
+    them (:mod:`hdrvo_cli.vo.dither`)."""
+    rng = dither_rng(spec.name, draw) if draw else None
     with open_source(folder) as source:
         first, frames = _peek(iter(source), folder)
-        pairs = ((f.image, t) for f, t in _stamped(frames, spec.origin, fps))
+        pairs = (
+            (f.image if rng is None else dither(f.image, rng), t)
+            for f, t in _stamped(frames, spec.origin, fps)
+        )
         return write_vo_input(pairs, dst, _intrinsics(spec, first))
 
 
@@ -456,7 +470,7 @@ def _write_outputs(report: EvaluationReport, extra: dict[str, Any]) -> None:
         [[c.sequence, c.method, *(c.frontend[k] for k in fe_keys)] for c in cells],
     )
     if report.vo:
-        header = ["sequence", "method", "trials", "ok", "ate_rmse", "ate_percent"]
+        header = ["sequence", "method", "runs", "ok", "ate_rmse", "ate_percent"]
         atomic_write_csv(
             out / "vo.csv",
             [*header, "tracked_percent", "median_seconds"],
@@ -553,6 +567,7 @@ def evaluate(
     orb_vocabulary: str | Path | None = None,
     orb_speed: float = 0.5,
     trials: int | None = None,
+    dithers: int = 0,
     jobs: int = 1,
     timeout: float = 600.0,
     fps: float = 20.0,
@@ -570,11 +585,14 @@ def evaluate(
     ``orb_vocabulary``; frames fed at ``orb_speed`` times real time, 0 = as fast as possible)
     or ``"dso"`` (``dso_bin``, default ``$HDRVO_DSO_BIN``), see :mod:`hdrvo_cli.vo.systems`;
     ``vo_cmd``: any other VO as a template (see :mod:`hdrvo_cli.vo.runner`); ``trials``: runs
-    per cell (None: 3 for ORB-SLAM3, else 1); ``fps``: frame rate assumed for sources
-    without timestamps; ``max_diff``: timestamp association tolerance in seconds. Methods
-    whose enhancer cannot be created (e.g. a network without weights) or a VO that cannot
-    run (missing binary, vocabulary or wheel) raise :class:`HdrvoError` before any work
-    starts, as does an existing ``results.json`` without ``overwrite``.
+    per cell (None: 3 for ORB-SLAM3, else 1); ``dithers``: also run the ``trials`` on that many
+    dithers of each cell's frames (:mod:`hdrvo_cli.vo.dither`; run ``d * trials + k`` is trial
+    ``k`` on dither ``d``, 0 = the frames as enhanced), every run counted in the medians;
+    ``fps``: frame rate assumed for sources without timestamps; ``max_diff``: timestamp
+    association tolerance in seconds. Methods whose enhancer cannot be created (e.g. a
+    network without weights) or a VO that cannot run (missing binary, vocabulary or wheel)
+    raise :class:`HdrvoError` before any work starts, as does an existing ``results.json``
+    without ``overwrite``.
     """
     out = Path(out)
     models = method_labels(methods)
@@ -582,6 +600,8 @@ def evaluate(
         raise HdrvoError("no methods given")
     if (trials is not None and trials < 1) or jobs < 1:
         raise HdrvoError("--trials and --jobs must be at least 1")
+    if dithers < 0:
+        raise HdrvoError("--dithers must be at least 0")
     system = vo_system(
         vo, vo_cmd=vo_cmd, dso_bin=dso_bin, orb_vocabulary=orb_vocabulary, orb_speed=orb_speed
     )
@@ -609,9 +629,16 @@ def evaluate(
             if system is None:
                 continue
             root = out / "vo" / spec.name / method
-            vo_input = _vo_input(folder, spec, root / "input", fps)
-            batch = system.jobs(vo_input, root, method, trials)
-            queued.append((cell, spec, vo_input, batch))
+            inputs = [
+                _vo_input(folder, spec, root / ("input" if d == 0 else f"input_dither_{d}"), fps, d)
+                for d in range(1 + dithers)
+            ]
+            batch = [
+                job
+                for d, vo_input in enumerate(inputs)
+                for job in system.jobs(vo_input, root, method, trials, first=d * trials)
+            ]
+            queued.append((cell, spec, inputs[0], batch))
     if queued:
         all_jobs = [job for *_, batch in queued for job in batch]
         with progress_bar(unit="runs/s") as bar:
@@ -632,6 +659,7 @@ def evaluate(
         system,
         ground_truth=any(s.ground_truth for s in specs),
         trials=trials,
+        dithers=dithers if system is not None else 0,
     )
     extra = {
         "sequences": [
@@ -647,6 +675,8 @@ def evaluate(
         "models": models,
         "vo": None if system is None else system.record(),
         "trials": trials,
+        "dithers": dithers if system is not None else 0,
+        "dither_share": SHARE,
         "min_inliers": MIN_INLIERS,
     }
     _write_outputs(report, extra)

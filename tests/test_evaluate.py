@@ -11,6 +11,8 @@ import shutil
 import sys
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -240,3 +242,43 @@ def test_orbslam3_on_the_real_slider(slider_dir, tmp_path):
     assert results["vo"]["speed"] == 0.5 and results["vo"]["system"] == "orbslam3"
     for png in ("trajectories", "frames"):
         assert (out / "plots" / f"rpg_slider_depth_{png}.png").stat().st_size > 1000
+
+
+def test_dithers_run_the_trials_on_one_level_perturbed_copies(tiny_slider, tmp_path):
+    out = tmp_path / "eval"
+    args = [
+        "evaluate", str(tiny_slider / "images"), "--out", str(out), "--methods", "none,clahe",
+        "--vo-cmd", _template(tiny_slider / "groundtruth.txt"), "--trials", "2",
+        "--dithers", "2",
+    ]  # fmt: skip
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert "2 dither(s)" in " ".join(result.stdout.split())
+    results = json.loads((out / "results.json").read_text())
+    assert results["trials"] == 2 and results["dithers"] == 2
+    moved = {}
+    for cell in results["cells"]:
+        runs = cell["vo"]["runs"]
+        assert [r["trial"] for r in runs] == list(range(6))
+        inputs = [json.loads((Path(r["out"]) / "run.json").read_text())["command"] for r in runs]
+        for k, command in enumerate(inputs):  # trials 0-1 on the frames, 2-3 dither 1, ...
+            expected = "input" if k < 2 else f"input_dither_{k // 2}"
+            assert f"/{expected}/times.txt" in " ".join(command)
+        root = out / "vo" / "slider_tiny" / cell["method"]
+        frames = {name: sorted((root / name / "images").iterdir())
+                  for name in ("input", "input_dither_1", "input_dither_2")}  # fmt: skip
+        assert [p.name for p in frames["input_dither_1"]] == [p.name for p in frames["input"]]
+        steps = {}
+        for name in ("input_dither_1", "input_dither_2"):
+            diff = np.stack([
+                cv2.imread(str(d), cv2.IMREAD_UNCHANGED).astype(int)
+                - cv2.imread(str(o), cv2.IMREAD_UNCHANGED).astype(int)
+                for d, o in zip(frames[name], frames["input"], strict=True)
+            ])  # fmt: skip
+            assert np.abs(diff).max() == 1 and 0.04 < np.mean(diff != 0) < 0.06
+            steps[name] = diff
+        assert np.mean(steps["input_dither_1"] != steps["input_dither_2"]) > 0.05  # fresh draws
+        moved[cell["method"]] = steps["input_dither_1"]
+        assert cell["vo"]["tracked_percent"] == 100.0 and len(runs) == 6
+    # the same pixels move for every method of the row (but where one sits at 0 or 255)
+    assert np.mean(moved["none"] == moved["clahe"]) > 0.99

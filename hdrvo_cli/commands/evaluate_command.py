@@ -117,6 +117,14 @@ def _print_tables(report: EvaluationReport, console: Console) -> None:
     help=f"VO runs per sequence and method [default: {ORBSLAM3_TRIALS} for orbslam3, else 1].",
 )
 @click.option(
+    "--dithers",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Also run the trials on N copies of each cell's frames with a random 5 % of the "
+    "pixels one gray level up or down (how near a result is to an edge).",
+)
+@click.option(
     "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="VO runs in parallel."
 )
 @click.option(

@@ -51,11 +51,14 @@ class VoSystem:
     info: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     note: str = ""
 
-    def jobs(self, vo_input: VoInput, root: Path, method: str, trials: int) -> list[VoJob]:
-        """``trials`` runs on ``vo_input``, in ``root/trial_0`` ... ``root/trial_<trials-1>``."""
+    def jobs(
+        self, vo_input: VoInput, root: Path, method: str, trials: int, first: int = 0
+    ) -> list[VoJob]:
+        """``trials`` runs on ``vo_input``, in ``root/trial_<first>`` ...
+        ``root/trial_<first + trials - 1>``."""
         return [
             VoJob(self.template, vo_input, root / f"trial_{k}", method, k, self.env, self.info)
-            for k in range(trials)
+            for k in range(first, first + trials)
         ]
 
     def record(self) -> dict[str, Any]:
