@@ -15,6 +15,7 @@ from ..modelfiles import VARIANTS, models_dir, shipped_weights
 from .curve import KEY_DELTA, LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
 from .denoise import gaussian_denoise, guided_denoise
 from .forward import ToneForward
+from .stretch import contrast_stretch
 from .weights import exposure_normalized, load_members, paddings
 
 NAME = "tone-net"
@@ -31,10 +32,13 @@ DENOISE = {"direct": 1.5, "balanced": 0.0, "feature": 0.0}
 # guided pre-filter (strength: its regularization in units of the frame's noise level) per
 # profile: feature VO wants its corners kept and the noise between them gone
 GUIDED = {"direct": 0.0, "balanced": 0.0, "feature": 1.0}
+# output stretch (the share of pixels clipped at each end) per profile: a feature detector's
+# fixed threshold wants the full gray range; direct VO wants the curves' steady brightness
+STRETCH = {"direct": 0.0, "balanced": 0.0, "feature": 0.002}
 
 
 class ToneEnhancer(Enhancer):
-    """``__call__(image)``: ``(H, W)`` float32 [0, 1] -> ``(H, W)`` float32 in (0, 1).
+    """``__call__(image)``: ``(H, W)`` float32 [0, 1] -> ``(H, W)`` float32 in [0, 1].
 
     The recurrent state is the coefficient grid, an exponential moving average of each
     frame's prediction (``smoothing`` = weight of the new one; 1 = no memory). It is a
@@ -52,7 +56,9 @@ class ToneEnhancer(Enhancer):
     ``denoise``: the sigma (pixels) of a Gaussian pre-filter applied to the frame before the
     view and the curve (0: none; default: the profile's, :data:`DENOISE`); ``guided``: the
     strength of a noise-scaled guided pre-filter after it (:func:`denoise.guided_denoise`;
-    0: none; default: the profile's, :data:`GUIDED`).
+    0: none; default: the profile's, :data:`GUIDED`); ``stretch``: the share of pixels
+    clipped at each end by a linear stretch of the output (:func:`stretch.contrast_stretch`;
+    0: none; default: the profile's, :data:`STRETCH`).
     """
 
     name = NAME
@@ -62,7 +68,7 @@ class ToneEnhancer(Enhancer):
                  card: dict | None = None,
                  smoothing: float = SMOOTHING, profile: str | None = None,
                  denoise: float | None = None, guided: float | None = None,
-                 light_change: float = LIGHT_CHANGE) -> None:
+                 stretch: float | None = None, light_change: float = LIGHT_CHANGE) -> None:
         if not 0.0 < smoothing <= 1.0:
             raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {smoothing}")
         if profile is not None and profile not in PROFILES:
@@ -86,8 +92,11 @@ class ToneEnhancer(Enhancer):
         self.card, self.smoothing = card or {}, smoothing
         self.denoise = DENOISE[self.profile] if denoise is None else denoise
         self.guided = GUIDED[self.profile] if guided is None else guided
+        self.stretch = STRETCH[self.profile] if stretch is None else stretch
         if self.denoise < 0 or self.guided < 0 or light_change <= 0:
             raise HdrvoError("tone-net denoise and guided must be >= 0 and light_change > 0")
+        if not 0.0 <= self.stretch < 0.5:
+            raise HdrvoError(f"tone-net stretch must be in [0, 0.5), got {self.stretch}")
         self.light_change = light_change
         self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
@@ -112,7 +121,8 @@ class ToneEnhancer(Enhancer):
 
     def settings(self) -> dict[str, float | str]:
         return {"profile": self.profile, "smoothing": self.smoothing, "denoise": self.denoise,
-                "guided": self.guided, "light_change": self.light_change}
+                "guided": self.guided, "stretch": self.stretch,
+                "light_change": self.light_change}
 
     def prefiltered(self, image: np.ndarray) -> np.ndarray:
         """``image`` after the :attr:`denoise` and :attr:`guided` pre-filters (``image``
@@ -143,7 +153,8 @@ class ToneEnhancer(Enhancer):
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
         image = self.prefiltered(image)
         view, gain = self.view(image)
-        return apply_curve(image, self._advance(view, gain), gain)
+        out = apply_curve(image, self._advance(view, gain), gain)
+        return contrast_stretch(out, self.stretch) if self.stretch else out
 
 
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,

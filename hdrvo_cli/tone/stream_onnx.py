@@ -4,13 +4,14 @@ One call of the graph is one call of :class:`hdrvo_cli.tone.enhancer.ToneEnhance
 (area-downsampled frame, its log, the noise channel; exposure normalization and the profile's
 noise tolerance where the weights have them), every member's network, the bounded and
 averaged coefficient grid, the running average over frames, and the tone curve at full
-resolution, after the profile's denoising pre-filters where it has them. Inputs and outputs:
+resolution, after the profile's denoising pre-filters and before its output stretch where it
+has them. Inputs and outputs:
 
 - ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
 - ``state``: ``(1, 4, LOW_H / 4, LOW_W / 4)`` float32, the running grid and (fourth channel,
   constant) the log of the last frame's mean brightness: zeros for the first frame (and after a
   reset or a resolution change), then the previous ``state_out``;
-- ``enhanced``: ``(1, 1, H, W)`` float32 in (0, 1); ``state_out``: the new state.
+- ``enhanced``: ``(1, 1, H, W)`` float32 in [0, 1]; ``state_out``: the new state.
 
 The area downsampling is exact for any ``H, W`` (as OpenCV's ``INTER_AREA``), and so is the
 bilinear upsampling of the grid (as ``INTER_LINEAR``): each is two matrix products with
@@ -43,6 +44,7 @@ from .curve import (
 from .enhancer import PROFILES, ToneEnhancer
 from .forward import GRID_H, GRID_W, member_nodes
 from .onnx_writer import Node, model_bytes
+from .stretch import MIN_SPAN, PARTS, STEP
 
 _FLOAT = 1  # TensorProto.FLOAT, for Cast
 # the running grid and the log of the last frame's mean brightness, in and out
@@ -155,6 +157,31 @@ def _guided_denoise(g: _Graph, image: str, strength: float) -> str:
     return g.op("Add", g.op("Mul", _box3(g, a), image), _box3(g, b))
 
 
+def _contrast_stretch(g: _Graph, image: str, tail: float, out: str) -> None:
+    """``image`` ``(1, 1, H, W)`` stretched as :func:`stretch.contrast_stretch`, as ``out``."""
+    sample = g.op("Slice", image, g.const("stretch_from", [0, 0]),
+                  g.const("stretch_to", [2 ** 62, 2 ** 62]), g.const("stretch_axes", [2, 3]),
+                  g.const("stretch_steps", [STEP, STEP]))
+    flat = g.op("Reshape", sample, g.const("flat", [-1]))
+    parts = g.const("tail_parts", [round(tail * PARTS)])
+    ranked = g.op("Div", g.op("Mul", g.op("Shape", flat), parts), g.const("parts", [PARTS]))
+    count = g.op("Add", ranked, g.const("one_int", [1]))  # the rank's value and all beyond it
+
+    def end(largest: int, reduce: str) -> str:
+        values = f"stretch_end{largest}"
+        g.nodes.append(Node("TopK", [flat, count], [values, f"{values}_at"], {"largest": largest}))
+        return g.op(reduce, values, keepdims=0)
+
+    low, high = end(0, "ReduceMax"), end(1, "ReduceMin")
+    span = g.op("Sub", high, low)
+    min_span = g.const("min_span", MIN_SPAN)
+    wide = g.op("Not", g.op("Less", span, min_span))
+    offset = g.op("Where", wide, low, g.const("zerof", 0.0))
+    scale = g.op("Where", wide, g.op("Div", g.const("onef", 1.0), g.op("Max", span, min_span)),
+                 "onef")
+    g.op("Clip", g.op("Mul", g.op("Sub", image, offset), scale), "zerof", "onef", out=out)
+
+
 def _bounded_mean(g: _Graph, raw: str, members: int) -> str:
     """``(1, 3 K, h, w)`` raw heads -> ``(1, 3, h, w)``: each member's ``gamma`` and ``eps``
     bounded by sigmoids (as :func:`curve.bound_coefficients`), then the members' mean."""
@@ -232,7 +259,10 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     g.nodes.append(Node("Split", [up, g.const("thirds", [1, 1, 1])], [beta, gamma, eps],
                         {"axis": 1}))
     curve = g.op("Add", beta, g.op("Mul", gamma, g.op("Log", g.op("Add", frame, eps))))
-    g.op("Sigmoid", curve, out="enhanced")
+    if enhancer.stretch:
+        _contrast_stretch(g, g.op("Sigmoid", curve), enhancer.stretch, out="enhanced")
+    else:
+        g.op("Sigmoid", curve, out="enhanced")
     frame_shape = (1, 1, "height", "width")
     return model_bytes(g.nodes, g.initializers,
                        {"image": frame_shape, "state": STATE_SHAPE},
@@ -247,7 +277,7 @@ def io_description(enhancer: ToneEnhancer) -> dict:
         "inputs": {"image": f"(1, 1, H, W) float32 gray in [0, 1], H >= {LOW_H}, W >= {LOW_W}",
                    "state": f"{state}: zeros at the first frame, after a reset and when the "
                             "frame size changes, else the previous state_out"},
-        "outputs": {"enhanced": "(1, 1, H, W) float32 in (0, 1)",
+        "outputs": {"enhanced": "(1, 1, H, W) float32 in [0, 1]",
                     "state_out": f"{state}: the running coefficient grid (beta, gamma, eps) "
                                  "and the log of the frame's mean brightness"},
         "state_shape": list(STATE_SHAPE),
@@ -256,5 +286,6 @@ def io_description(enhancer: ToneEnhancer) -> dict:
         "light_change": enhancer.light_change,
         "denoise_sigma": enhancer.denoise,
         "guided_strength": enhancer.guided,
+        "stretch_tail": enhancer.stretch,
         "members": len(enhancer.members),
     }
