@@ -224,7 +224,7 @@ def judge(results: dict, models: str | dict[str, str]) -> list[str]:
             verdict = "ok" if not problems else "; ".join(problems)
             spread = {m: _trial_range(results, system, seq, m) for m in (model, best_name)}
             if problems and all(spread.values()):  # is the miss within the run-to-run spread?
-                verdict += " (trials: " + ", ".join(f"{m} {r}" for m, r in spread.items()) + ")"
+                verdict += " (runs: " + ", ".join(f"{m} {r}" for m, r in spread.items()) + ")"
             report.append(f"{LABELS[system]:9s} {seq}: {model} {_fmt(mine_ate, mine_t, 0, 0)} "
                           f"-> {verdict}")
         if mine_means:
@@ -263,10 +263,11 @@ def main() -> None:
     parser.add_argument("--dso-trials", type=int, default=9,
                         help="DSO runs per cell, median taken (DSO's threads make a hard row's "
                              "tracked %% vary from run to run)")
-    parser.add_argument("--orb-trials", type=int, default=5,
-                        help="ORB-SLAM3 runs per cell, median taken")
-    for system, flag in (("dso", "--dso-dithers"), ("orbslam3", "--orb-dithers")):
-        parser.add_argument(flag, type=int, default=0, dest=f"dithers_{system}",
+    parser.add_argument("--orb-trials", type=int, default=1,
+                        help="ORB-SLAM3 runs per cell and input, median taken (given the same "
+                             "frames it varies little: --orb-dithers shows more)")
+    for system, flag, default in (("dso", "--dso-dithers", 0), ("orbslam3", "--orb-dithers", 4)):
+        parser.add_argument(flag, type=int, default=default, dest=f"dithers_{system}",
                             help=f"also run the {LABELS[system]} trials on this many copies of "
                                  "each cell's frames with a random 5 %% of the pixels one gray "
                                  "level up or down (hdrvo_cli.vo.dither)")

@@ -62,7 +62,7 @@ def test_judge_shows_the_trial_spread_of_a_miss(bench):
     cells[1]["vo"]["runs"] = [{"tracked_percent": t} for t in (0.0, 95.3, None)]
     lines = bench.judge(results, "tone-net")
     assert lines[0].endswith("46 points below the best classical "
-                             "(trials: tone-net 0-95 %, none 46-46 %)")
+                             "(runs: tone-net 0-95 %, none 46-46 %)")
     # every trial counts in the average, a failed one as 0: (0 + 95.3 + 0) / 3
     assert lines[-1] == ("Tracked % averaged over every trial of every row (a failed trial 0): "
                          "DSO: tone-net 31.8 %, the best classical method per row 46.0 %")
