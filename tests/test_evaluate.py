@@ -248,8 +248,9 @@ def test_dithers_run_the_trials_on_one_level_perturbed_copies(tiny_slider, tmp_p
     out = tmp_path / "eval"
     args = [
         "evaluate", str(tiny_slider / "images"), "--out", str(out), "--methods", "none,clahe",
-        "--vo-cmd", _template(tiny_slider / "groundtruth.txt"), "--trials", "2",
-        "--dithers", "2",
+        "--vo-cmd", f"{sys.executable} {FAKE_VO} --times {{times}} --gt "
+        f"{tiny_slider / 'groundtruth.txt'} --out {{traj}} --method {{method}}",
+        "--trials", "2", "--dithers", "2", "--jobs", "2",
     ]  # fmt: skip
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 0, result.output
