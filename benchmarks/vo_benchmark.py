@@ -31,6 +31,7 @@ from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.evaluate import evaluate, method_labels
 from hdrvo_cli.frames.atomic import atomic_write, atomic_write_csv
 from hdrvo_cli.progress import log_to_stderr
+from hdrvo_cli.vo.dither import SHARE
 
 REPO = Path(__file__).resolve().parents[1]
 CLASSICAL = ("none", "normalize", "ghe", "clahe")
@@ -268,9 +269,10 @@ def main() -> None:
                              "frames it varies little: --orb-dithers shows more)")
     for system, flag, default in (("dso", "--dso-dithers", 0), ("orbslam3", "--orb-dithers", 4)):
         parser.add_argument(flag, type=int, default=default, dest=f"dithers_{system}",
-                            help=f"also run the {LABELS[system]} trials on this many copies of "
-                                 "each cell's frames with a random 5 %% of the pixels one gray "
-                                 "level up or down (hdrvo_cli.vo.dither)")
+                            metavar="N",
+                            help=f"also run the {LABELS[system]} trials on N copies of each "
+                                 f"cell's frames with a random {100 * SHARE:.0f} %% of the "
+                                 "pixels one gray level up or down (hdrvo_cli.vo.dither)")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--timeout", type=float, default=300.0)
     parser.add_argument("--judge", type=_judged, metavar="METHOD|VO=METHOD,...",

@@ -607,6 +607,8 @@ def evaluate(
     )
     if trials is None:
         trials = 1 if system is None else system.trials
+    if system is None:
+        dithers = 0  # dithers are VO inputs: without a VO there is nothing to dither
     specs = sequence_specs(
         sequences, ground_truth=ground_truth, degradations=degradations, recorded=recorded
     )
@@ -659,7 +661,7 @@ def evaluate(
         system,
         ground_truth=any(s.ground_truth for s in specs),
         trials=trials,
-        dithers=dithers if system is not None else 0,
+        dithers=dithers,
     )
     extra = {
         "sequences": [
@@ -675,7 +677,7 @@ def evaluate(
         "models": models,
         "vo": None if system is None else system.record(),
         "trials": trials,
-        "dithers": dithers if system is not None else 0,
+        "dithers": dithers,
         "dither_share": SHARE,
         "min_inliers": MIN_INLIERS,
     }

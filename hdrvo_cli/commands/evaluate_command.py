@@ -16,6 +16,7 @@ from ..evaluate import (
     format_value,
 )
 from ..progress import log_to_stderr
+from ..vo.dither import SHARE
 from ..vo.systems import DSO_ENV, ORBSLAM3_INSTALL, ORBSLAM3_TRIALS, SYSTEMS
 from .params import device_option
 
@@ -121,8 +122,8 @@ def _print_tables(report: EvaluationReport, console: Console) -> None:
     type=click.IntRange(min=0),
     default=0,
     show_default=True,
-    help="Also run the trials on N copies of each cell's frames with a random 5 % of the "
-    "pixels one gray level up or down (how near a result is to an edge).",
+    help=f"Also run the trials on N copies of each cell's frames with a random {SHARE:.0%} of "
+    "the pixels one gray level up or down (how near a result is to an edge).",
 )
 @click.option(
     "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="VO runs in parallel."

@@ -15,7 +15,7 @@ import zlib
 
 import numpy as np
 
-from ..imageconv import to_gray
+from ..imageconv import to_gray, to_uint
 
 SHARE = 0.05
 
@@ -24,7 +24,7 @@ def dither(image: np.ndarray, rng: np.random.Generator, share: float = SHARE) ->
     """``image`` (H, W) or (H, W, 3) float32 [0, 1] as 8-bit gray with a random ``share`` of
     its pixels one gray level up or down (half each; clipped to 0-255), as (H, W) float32
     [0, 1] on the 8-bit grid."""
-    levels = np.rint(np.clip(to_gray(image), 0.0, 1.0) * 255.0)
+    levels = to_uint(to_gray(image), 8).astype(np.float32)
     draw = rng.random(levels.shape, dtype=np.float32)
     step = (draw < share / 2).astype(np.float32) - ((draw >= share / 2) & (draw < share))
     return (np.clip(levels + step, 0.0, 255.0) / 255.0).astype(np.float32)
