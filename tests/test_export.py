@@ -193,6 +193,25 @@ def test_tone_export_streams_like_the_enhancer(name: str, tmp_path) -> None:
     assert np.abs(carried[0] - restarted[0]).max() > 1e-3  # the state is really used
 
 
+def test_tone_export_raises_flat_frames_like_the_enhancer(tmp_path) -> None:
+    """The direct profile's contrast gain for flat frames (a bare wall) is in the graph."""
+    from hdrvo_cli.tone.enhancer import MIN_GRADIENT, tone_enhancer
+    from hdrvo_cli.tone.stretch import strong_gradient
+
+    export_model("tone-net-direct", tmp_path / "direct.onnx", check=False)
+    blobs = cv2.resize(np.random.default_rng(8).random((6, 8)).astype(np.float32), (150, 90),
+                       interpolation=cv2.INTER_CUBIC)
+    frames = [(0.4 + 0.04 * np.roll(blobs, 3 * t, axis=1)).astype(np.float32) for t in range(3)]
+    enhancer, plain = tone_enhancer("tone-net-direct"), tone_enhancer("tone-net-direct")
+    plain.min_gradient = 0.0
+    for frame, enhanced in zip(frames, _tone_run(tmp_path / "direct.onnx", frames)[0],
+                               strict=True):
+        curved = plain(frame)
+        assert strong_gradient(curved) < MIN_GRADIENT["direct"]  # the gain is at work here
+        np.testing.assert_allclose(enhanced, enhancer(frame), atol=1e-5)
+        assert enhanced.std() > 1.2 * curved.std()
+
+
 def test_tone_export_bakes_the_profile_in(tmp_path) -> None:
     frames = _tone_frames(1, 60, 80)
     outputs = {}

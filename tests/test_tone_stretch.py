@@ -1,13 +1,24 @@
-"""The feature profile's output stretch against a reference, and where it applies."""
+"""tone-net's output contrast maps (the feature profile's stretch, the direct profile's gain
+for flat frames) against references, and where each applies."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from hdrvo_cli.errors import HdrvoError
-from hdrvo_cli.tone.enhancer import STRETCH, ToneEnhancer
-from hdrvo_cli.tone.stretch import MIN_SPAN, STEP, contrast_stretch, tail_rank
+from hdrvo_cli.tone.enhancer import MIN_GRADIENT, STRETCH, ToneEnhancer
+from hdrvo_cli.tone.stretch import (
+    MAX_GAIN,
+    MIN_SPAN,
+    STEP,
+    STRONG,
+    contrast_stretch,
+    flat_gain,
+    strong_gradient,
+    tail_rank,
+)
 
 
 def _reference(image: np.ndarray, tail: float) -> np.ndarray:
@@ -60,3 +71,51 @@ def test_only_the_feature_profile_stretches():
     assert plain.settings() != ToneEnhancer(net.arrays(), profile="feature").settings()
     with pytest.raises(HdrvoError, match="stretch"):
         ToneEnhancer(net.arrays(), profile="feature", stretch=0.5)
+
+
+def _flat_wall(shape: tuple[int, int], amplitude: float, seed: int = 5) -> np.ndarray:
+    """A smooth, dim-textured wall: a few wide blobs of ``amplitude`` on a 0.45 background."""
+    h, w = shape
+    small = np.random.default_rng(seed).random((6, 8)).astype(np.float32)
+    blobs = cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+    return (0.45 + amplitude * (blobs - 0.5)).astype(np.float32)
+
+
+def test_strong_gradient_matches_the_reference():
+    image = np.random.default_rng(6).random((37, 53), dtype=np.float32)
+    magnitudes = sorted(
+        np.hypot((float(image[y, x + 1]) - float(image[y, x - 1])) / 2,
+                 (float(image[y + 1, x]) - float(image[y - 1, x])) / 2)
+        for y in range(1, 36, STEP) for x in range(1, 52, STEP))
+    strong = magnitudes[len(magnitudes) - 1 - int(len(magnitudes) * STRONG)]
+    assert strong_gradient(image) == pytest.approx(strong, rel=1e-5)
+    assert strong_gradient(np.zeros((2, 9), np.float32)) == 0.0
+
+
+def test_flat_gain_raises_a_flat_frame_and_leaves_texture_alone():
+    wall = _flat_wall((120, 160), 0.2)
+    target = 4 * strong_gradient(wall) / 3  # asks for a gain of 1.33
+    raised = flat_gain(wall, target)
+    assert raised.dtype == np.float32 and raised.shape == wall.shape
+    np.testing.assert_allclose(raised - raised.mean(), (wall - wall.mean()) * 4 / 3, atol=1e-5)
+    assert raised.mean() == pytest.approx(wall.mean(), abs=1e-5)  # nothing clipped here
+    assert flat_gain(wall, 100.0).std() == pytest.approx(MAX_GAIN * wall.std(), rel=1e-4)
+    assert flat_gain(wall, strong_gradient(wall) / 2) is wall  # textured enough: untouched
+    bright = flat_gain(wall + 0.5, 100.0)
+    assert bright.max() == 1.0 and bright.min() >= 0.0  # clipped to the gray range
+
+
+def test_only_the_direct_profile_raises_flat_frames():
+    from test_tone import _random_net
+
+    net = _random_net(profiles=True)
+    wall = _flat_wall((96, 128), 0.05)
+    assert MIN_GRADIENT["direct"] > 0 == MIN_GRADIENT["balanced"] == MIN_GRADIENT["feature"]
+    direct = ToneEnhancer(net.arrays(), profile="direct")
+    plain = ToneEnhancer(net.arrays(), profile="direct", min_gradient=0)
+    raised, curved = direct(wall), plain(wall)
+    assert strong_gradient(curved) < MIN_GRADIENT["direct"]
+    assert raised.std() > 1.2 * curved.std()
+    assert direct.settings()["min_gradient"] == MIN_GRADIENT["direct"]
+    with pytest.raises(HdrvoError, match="min_gradient"):
+        ToneEnhancer(net.arrays(), profile="direct", min_gradient=-1)

@@ -15,7 +15,7 @@ from ..modelfiles import VARIANTS, models_dir, shipped_weights
 from .curve import KEY_DELTA, LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
 from .denoise import gaussian_denoise, guided_denoise
 from .forward import ToneForward
-from .stretch import contrast_stretch
+from .stretch import contrast_stretch, flat_gain
 from .weights import exposure_normalized, load_members, paddings
 
 NAME = "tone-net"
@@ -35,6 +35,10 @@ GUIDED = {"direct": 0.0, "balanced": 0.0, "feature": 1.0}
 # output stretch (the share of pixels clipped at each end) per profile: a feature detector's
 # fixed threshold wants the full gray range; direct VO wants the curves' steady brightness
 STRETCH = {"direct": 0.0, "balanced": 0.0, "feature": 0.002}
+# the strong gradient (stretch.strong_gradient) below which a frame's contrast is raised, per
+# profile: DSO selects pixels 7 gray levels above their block's median gradient (near 1 level
+# on a bare wall), and a frame without one strong edge leaves it too few
+MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
 
 
 class ToneEnhancer(Enhancer):
@@ -58,7 +62,9 @@ class ToneEnhancer(Enhancer):
     strength of a noise-scaled guided pre-filter after it (:func:`denoise.guided_denoise`;
     0: none; default: the profile's, :data:`GUIDED`); ``stretch``: the share of pixels
     clipped at each end by a linear stretch of the output (:func:`stretch.contrast_stretch`;
-    0: none; default: the profile's, :data:`STRETCH`).
+    0: none; default: the profile's, :data:`STRETCH`); ``min_gradient``: the strong gradient
+    below which the output's contrast is raised (:func:`stretch.flat_gain`; 0: never;
+    default: the profile's, :data:`MIN_GRADIENT`).
     """
 
     name = NAME
@@ -68,7 +74,8 @@ class ToneEnhancer(Enhancer):
                  card: dict | None = None,
                  smoothing: float = SMOOTHING, profile: str | None = None,
                  denoise: float | None = None, guided: float | None = None,
-                 stretch: float | None = None, light_change: float = LIGHT_CHANGE) -> None:
+                 stretch: float | None = None, min_gradient: float | None = None,
+                 light_change: float = LIGHT_CHANGE) -> None:
         if not 0.0 < smoothing <= 1.0:
             raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {smoothing}")
         if profile is not None and profile not in PROFILES:
@@ -93,8 +100,10 @@ class ToneEnhancer(Enhancer):
         self.denoise = DENOISE[self.profile] if denoise is None else denoise
         self.guided = GUIDED[self.profile] if guided is None else guided
         self.stretch = STRETCH[self.profile] if stretch is None else stretch
-        if self.denoise < 0 or self.guided < 0 or light_change <= 0:
-            raise HdrvoError("tone-net denoise and guided must be >= 0 and light_change > 0")
+        self.min_gradient = MIN_GRADIENT[self.profile] if min_gradient is None else min_gradient
+        if min(self.denoise, self.guided, self.min_gradient) < 0 or light_change <= 0:
+            raise HdrvoError("tone-net denoise, guided and min_gradient must be >= 0 and "
+                             "light_change > 0")
         if not 0.0 <= self.stretch < 0.5:
             raise HdrvoError(f"tone-net stretch must be in [0, 0.5), got {self.stretch}")
         self.light_change = light_change
@@ -122,6 +131,7 @@ class ToneEnhancer(Enhancer):
     def settings(self) -> dict[str, float | str]:
         return {"profile": self.profile, "smoothing": self.smoothing, "denoise": self.denoise,
                 "guided": self.guided, "stretch": self.stretch,
+                "min_gradient": self.min_gradient,
                 "light_change": self.light_change}
 
     def prefiltered(self, image: np.ndarray) -> np.ndarray:
@@ -154,6 +164,8 @@ class ToneEnhancer(Enhancer):
         image = self.prefiltered(image)
         view, gain = self.view(image)
         out = apply_curve(image, self._advance(view, gain), gain)
+        if self.min_gradient:
+            out = flat_gain(out, self.min_gradient)
         return contrast_stretch(out, self.stretch) if self.stretch else out
 
 

@@ -5,7 +5,8 @@ One call of the graph is one call of :class:`hdrvo_cli.tone.enhancer.ToneEnhance
 noise tolerance where the weights have them), every member's network, the bounded and
 averaged coefficient grid, the running average over frames, and the tone curve at full
 resolution, after the profile's denoising pre-filters and before its output stretch where it
-has them. Inputs and outputs:
+has them, and its output contrast maps (:mod:`hdrvo_cli.tone.stretch`) where it has them.
+Inputs and outputs:
 
 - ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
 - ``state``: ``(1, 4, LOW_H / 4, LOW_W / 4)`` float32, the running grid and (fourth channel,
@@ -44,7 +45,7 @@ from .curve import (
 from .enhancer import PROFILES, ToneEnhancer
 from .forward import GRID_H, GRID_W, member_nodes
 from .onnx_writer import Node, model_bytes
-from .stretch import MIN_SPAN, PARTS, STEP
+from .stretch import MAX_GAIN, MIN_SPAN, PARTS, STEP, STRONG
 
 _FLOAT = 1  # TensorProto.FLOAT, for Cast
 # the running grid and the log of the last frame's mean brightness, in and out
@@ -157,8 +158,8 @@ def _guided_denoise(g: _Graph, image: str, strength: float) -> str:
     return g.op("Add", g.op("Mul", _box3(g, a), image), _box3(g, b))
 
 
-def _contrast_stretch(g: _Graph, image: str, tail: float, out: str) -> None:
-    """``image`` ``(1, 1, H, W)`` stretched as :func:`stretch.contrast_stretch`, as ``out``."""
+def _contrast_stretch(g: _Graph, image: str, tail: float) -> str:
+    """``image`` ``(1, 1, H, W)`` stretched as :func:`stretch.contrast_stretch`."""
     sample = g.op("Slice", image, g.const("stretch_from", [0, 0]),
                   g.const("stretch_to", [2 ** 62, 2 ** 62]), g.const("stretch_axes", [2, 3]),
                   g.const("stretch_steps", [STEP, STEP]))
@@ -179,7 +180,33 @@ def _contrast_stretch(g: _Graph, image: str, tail: float, out: str) -> None:
     offset = g.op("Where", wide, low, g.const("zerof", 0.0))
     scale = g.op("Where", wide, g.op("Div", g.const("onef", 1.0), g.op("Max", span, min_span)),
                  "onef")
-    g.op("Clip", g.op("Mul", g.op("Sub", image, offset), scale), "zerof", "onef", out=out)
+    return g.op("Clip", g.op("Mul", g.op("Sub", image, offset), scale), "zerof", "onef")
+
+
+def _flat_gain(g: _Graph, image: str, min_gradient: float) -> str:
+    """``image`` ``(1, 1, H, W)`` with its contrast raised as :func:`stretch.flat_gain`."""
+    def grid(rows: tuple[int, int], cols: tuple[int, int]) -> str:  # image[r0:r1:STEP, c0:c1:STEP]
+        key = f"{rows[0]}_{rows[1]}_{cols[0]}_{cols[1]}".replace("-", "m")
+        return g.op("Slice", image, g.const(f"grid_from_{key}", [rows[0], cols[0]]),
+                    g.const(f"grid_to_{key}", [rows[1], cols[1]]), g.const("grid_axes", [2, 3]),
+                    g.const("grid_steps", [STEP, STEP]))
+
+    far = 2 ** 62
+    gx = g.op("Sub", grid((1, -1), (2, far)), grid((1, -1), (0, -2)))
+    gy = g.op("Sub", grid((2, far), (1, -1)), grid((0, -2), (1, -1)))
+    magnitude = g.op("Sqrt", g.op("Add", g.op("Mul", gx, gx), g.op("Mul", gy, gy)))
+    flat = g.op("Reshape", magnitude, g.const("flat", [-1]))
+    parts = g.const("strong_parts", [round(STRONG * PARTS)])
+    ranked = g.op("Div", g.op("Mul", g.op("Shape", flat), parts), g.const("parts", [PARTS]))
+    count = g.op("Add", ranked, g.const("one_int", [1]))  # the rank's value and all above it
+    g.nodes.append(Node("TopK", [flat, count], ["strong", "strong_at"], {"largest": 1}))
+    strong = g.op("Mul", g.op("ReduceMin", "strong", keepdims=0), g.const("half", 0.5))
+    gain = g.op("Clip", g.op("Div", g.const("min_gradient", min_gradient),
+                             g.op("Max", strong, g.const("tiny", 1e-9))),
+                g.const("onef", 1.0), g.const("max_gain", MAX_GAIN))
+    mean = g.op("ReduceMean", image, keepdims=0)
+    raised = g.op("Add", g.op("Mul", g.op("Sub", image, mean), gain), mean)
+    return g.op("Clip", raised, g.const("zerof", 0.0), "onef")
 
 
 def _bounded_mean(g: _Graph, raw: str, members: int) -> str:
@@ -259,10 +286,12 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     g.nodes.append(Node("Split", [up, g.const("thirds", [1, 1, 1])], [beta, gamma, eps],
                         {"axis": 1}))
     curve = g.op("Add", beta, g.op("Mul", gamma, g.op("Log", g.op("Add", frame, eps))))
+    enhanced = g.op("Sigmoid", curve)
+    if enhancer.min_gradient:
+        enhanced = _flat_gain(g, enhanced, enhancer.min_gradient)
     if enhancer.stretch:
-        _contrast_stretch(g, g.op("Sigmoid", curve), enhancer.stretch, out="enhanced")
-    else:
-        g.op("Sigmoid", curve, out="enhanced")
+        enhanced = _contrast_stretch(g, enhanced, enhancer.stretch)
+    g.op("Identity", enhanced, out="enhanced")
     frame_shape = (1, 1, "height", "width")
     return model_bytes(g.nodes, g.initializers,
                        {"image": frame_shape, "state": STATE_SHAPE},
@@ -287,5 +316,6 @@ def io_description(enhancer: ToneEnhancer) -> dict:
         "denoise_sigma": enhancer.denoise,
         "guided_strength": enhancer.guided,
         "stretch_tail": enhancer.stretch,
+        "min_gradient": enhancer.min_gradient,
         "members": len(enhancer.members),
     }
