@@ -101,7 +101,7 @@ def test_flat_gain_raises_a_flat_frame_and_leaves_texture_alone():
     assert raised.mean() == pytest.approx(wall.mean(), abs=1e-5)  # nothing clipped here
     assert flat_gain(wall, 100.0).std() == pytest.approx(MAX_GAIN * wall.std(), rel=1e-4)
     assert flat_gain(wall, strong_gradient(wall) / 2) is wall  # textured enough: untouched
-    bright = flat_gain(wall + 0.5, 100.0)
+    bright = flat_gain(wall + 0.4, 100.0)  # a bright wall, up to 0.95
     assert bright.max() == 1.0 and bright.min() >= 0.0  # clipped to the gray range
 
 

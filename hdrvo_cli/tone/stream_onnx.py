@@ -4,8 +4,8 @@ One call of the graph is one call of :class:`hdrvo_cli.tone.enhancer.ToneEnhance
 (area-downsampled frame, its log, the noise channel; exposure normalization and the profile's
 noise tolerance where the weights have them), every member's network, the bounded and
 averaged coefficient grid, the running average over frames, and the tone curve at full
-resolution, after the profile's denoising pre-filters and before its output stretch where it
-has them, and its output contrast maps (:mod:`hdrvo_cli.tone.stretch`) where it has them.
+resolution, after the profile's denoising pre-filters and before its output contrast maps
+(:mod:`hdrvo_cli.tone.stretch`: the stretch, the gain for flat frames) where it has them.
 Inputs and outputs:
 
 - ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
