@@ -130,7 +130,7 @@ def command(src: str, dst: str, model: str, format_: str | None, bit_depth: str,
 
     \b
     Example (DSO):
-      hdrvo enhance seq/ out/
+      hdrvo enhance seq/ out/ -m tone-net-direct
       dso_dataset files=out/images calib=out/camera.txt mode=1
     """
     from ..enhance import enhance_sequence
