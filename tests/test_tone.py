@@ -32,7 +32,6 @@ from hdrvo_cli.tone.enhancer import (
 )
 from hdrvo_cli.tone.forward import ToneForward, ensemble_onnx
 from hdrvo_cli.tone.model import ToneNet
-from hdrvo_cli.tone.stretch import contrast_stretch
 from hdrvo_cli.tone.train import ToneOptions, train_tone
 from hdrvo_cli.tone.weights import FORMAT, load_members, load_weights, save_ensemble, save_weights
 
@@ -116,9 +115,8 @@ def test_inference_matches_the_torch_model_with_profiles(profile):
         y_torch, grid = net(torch.from_numpy(seen)[None, None], tolerance)
     np.testing.assert_allclose(enhancer.grid(image), grid[0].numpy(), atol=2e-5)
     enhancer.reset()
-    expected = y_torch[0, 0].numpy()
-    if enhancer.stretch:  # the feature profile's output stretch comes after the network
-        expected = contrast_stretch(expected, enhancer.stretch)
+    # the profile's output maps (the feature profile's stretch) come after the network
+    expected = enhancer.finished(y_torch[0, 0].numpy())
     np.testing.assert_allclose(enhancer(image), expected, atol=2e-5)
 
 

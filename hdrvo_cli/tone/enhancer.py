@@ -163,10 +163,14 @@ class ToneEnhancer(Enhancer):
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
         image = self.prefiltered(image)
         view, gain = self.view(image)
-        out = apply_curve(image, self._advance(view, gain), gain)
+        return self.finished(apply_curve(image, self._advance(view, gain), gain))
+
+    def finished(self, curved: np.ndarray) -> np.ndarray:
+        """The curved frame ``(H, W)`` float32 [0, 1] after the profile's output maps: the
+        gain for flat frames (:attr:`min_gradient`), then the stretch (:attr:`stretch`)."""
         if self.min_gradient:
-            out = flat_gain(out, self.min_gradient)
-        return contrast_stretch(out, self.stretch) if self.stretch else out
+            curved = flat_gain(curved, self.min_gradient)
+        return contrast_stretch(curved, self.stretch) if self.stretch else curved
 
 
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,

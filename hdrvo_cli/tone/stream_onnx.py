@@ -158,22 +158,30 @@ def _guided_denoise(g: _Graph, image: str, strength: float) -> str:
     return g.op("Add", g.op("Mul", _box3(g, a), image), _box3(g, b))
 
 
+def _rank_count(g: _Graph, flat: str, share: float, name: str) -> str:
+    """For a 1-D ``flat``: :func:`stretch.tail_rank` of its length at ``share``, plus one, as
+    an int64 ``(1,)`` tensor: the ``k`` for which TopK's last value is the one at that rank."""
+    parts = g.const(f"{name}_parts", [round(share * PARTS)])
+    ranked = g.op("Div", g.op("Mul", g.op("Shape", flat), parts), g.const("parts", [PARTS]))
+    return g.op("Add", ranked, g.const("one_int", [1]))
+
+
+def _ranked_end(g: _Graph, flat: str, count: str, largest: int, name: str) -> str:
+    """The value of ``flat`` at rank ``count - 1`` from its top (``largest`` 1) or its bottom
+    (0), as a scalar: what ``np.partition`` picks in :mod:`hdrvo_cli.tone.stretch`."""
+    values = f"{name}{largest}"
+    g.nodes.append(Node("TopK", [flat, count], [values, f"{values}_at"], {"largest": largest}))
+    return g.op("ReduceMin" if largest else "ReduceMax", values, keepdims=0)
+
+
 def _contrast_stretch(g: _Graph, image: str, tail: float) -> str:
     """``image`` ``(1, 1, H, W)`` stretched as :func:`stretch.contrast_stretch`."""
     sample = g.op("Slice", image, g.const("stretch_from", [0, 0]),
                   g.const("stretch_to", [2 ** 62, 2 ** 62]), g.const("stretch_axes", [2, 3]),
                   g.const("stretch_steps", [STEP, STEP]))
     flat = g.op("Reshape", sample, g.const("flat", [-1]))
-    parts = g.const("tail_parts", [round(tail * PARTS)])
-    ranked = g.op("Div", g.op("Mul", g.op("Shape", flat), parts), g.const("parts", [PARTS]))
-    count = g.op("Add", ranked, g.const("one_int", [1]))  # the rank's value and all beyond it
-
-    def end(largest: int, reduce: str) -> str:
-        values = f"stretch_end{largest}"
-        g.nodes.append(Node("TopK", [flat, count], [values, f"{values}_at"], {"largest": largest}))
-        return g.op(reduce, values, keepdims=0)
-
-    low, high = end(0, "ReduceMax"), end(1, "ReduceMin")
+    count = _rank_count(g, flat, tail, "tail")
+    low, high = (_ranked_end(g, flat, count, largest, "stretch_end") for largest in (0, 1))
     span = g.op("Sub", high, low)
     min_span = g.const("min_span", MIN_SPAN)
     wide = g.op("Not", g.op("Less", span, min_span))
@@ -196,11 +204,8 @@ def _flat_gain(g: _Graph, image: str, min_gradient: float) -> str:
     gy = g.op("Sub", grid((2, far), (1, -1)), grid((0, -2), (1, -1)))
     magnitude = g.op("Sqrt", g.op("Add", g.op("Mul", gx, gx), g.op("Mul", gy, gy)))
     flat = g.op("Reshape", magnitude, g.const("flat", [-1]))
-    parts = g.const("strong_parts", [round(STRONG * PARTS)])
-    ranked = g.op("Div", g.op("Mul", g.op("Shape", flat), parts), g.const("parts", [PARTS]))
-    count = g.op("Add", ranked, g.const("one_int", [1]))  # the rank's value and all above it
-    g.nodes.append(Node("TopK", [flat, count], ["strong", "strong_at"], {"largest": 1}))
-    strong = g.op("Mul", g.op("ReduceMin", "strong", keepdims=0), g.const("half", 0.5))
+    strong = _ranked_end(g, flat, _rank_count(g, flat, STRONG, "strong"), 1, "strong")
+    strong = g.op("Mul", strong, g.const("half", 0.5))
     gain = g.op("Clip", g.op("Div", g.const("min_gradient", min_gradient),
                              g.op("Max", strong, g.const("tiny", 1e-9))),
                 g.const("onef", 1.0), g.const("max_gain", MAX_GAIN))
