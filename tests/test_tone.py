@@ -578,3 +578,20 @@ def test_shipped_weights_brighten_the_dark_and_keep_detail(euroc_dir):
     for _ in range(5):  # a static camera under constant light: the output stays put
         again = enhancer(clean)
     assert abs(float(again.mean() - first.mean())) * 255 < 0.5
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")
+def test_registry_passes_tone_settings_and_refuses_unknown_options():
+    from hdrvo_cli.enhancers.registry import create_enhancer
+
+    rng = np.random.default_rng(0)
+    image = cv2.GaussianBlur(rng.random((96, 128)).astype(np.float32), (0, 0), 2) * 0.3
+    profile = create_enhancer("tone-net-feature", device="cpu", precision="fp32")
+    plain = create_enhancer("tone-net-feature", stretch=0.0, guided=0.0)
+    assert (profile.stretch, profile.guided) == (0.002, 1.0)
+    assert (plain.stretch, plain.guided, plain.profile) == (0.0, 0.0, "feature")
+    assert np.abs(plain(image) - profile(image)).max() > 0.05  # the settings took effect
+    blurred = create_enhancer("tone-net", denoise=1.5)
+    assert blurred.settings()["denoise"] == 1.5
+    with pytest.raises(HdrvoError, match="no option sigma"):
+        create_enhancer("tone-net-direct", sigma=1.0)

@@ -173,12 +173,26 @@ class ToneEnhancer(Enhancer):
         return contrast_stretch(curved, self.stretch) if self.stretch else curved
 
 
+# what the registry passes every network; the torch networks' device and precision do not
+# apply to tone-net (NumPy and OpenCV) and are ignored
+_NETWORK_OPTIONS = ("device", "precision")
+# ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
+SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change")
+
+
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
-                  profile: str | None = None, **_) -> ToneEnhancer:
+                  profile: str | None = None, **options) -> ToneEnhancer:
     """Registry factory: the shipped ``tone-net`` (``tone-net-<profile>``: at that profile)
     or a ``.npz`` weights path (a single network or an ensemble). ``threads`` sets OpenCV's
-    threads for the whole process (1 is best beside a VO on 2 cores); the torch networks'
-    device and precision options do not apply and are ignored."""
+    threads for the whole process (1 is best beside a VO on 2 cores); ``options``: any of
+    :data:`SETTINGS` (see :class:`ToneEnhancer`), which override the profile's; the torch
+    networks' ``device`` and ``precision`` are accepted and ignored. Any other option is an
+    error."""
+    unknown = sorted(set(options) - set(SETTINGS) - set(_NETWORK_OPTIONS))
+    if unknown:
+        raise HdrvoError(f"tone-net has no option {', '.join(unknown)}; it takes "
+                         f"{', '.join(SETTINGS)}")
+    settings = {k: v for k, v in options.items() if k in SETTINGS}
     if threads is not None:
         if threads < 1:
             raise HdrvoError(f"threads must be >= 1, got {threads}")
@@ -193,4 +207,4 @@ def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
     else:
         path = Path(model)
     members, card = load_members(path)
-    return ToneEnhancer(members, card, profile=profile)
+    return ToneEnhancer(members, card, profile=profile, **settings)
