@@ -18,6 +18,7 @@ from click.testing import CliRunner
 
 from hdrvo_cli.cli import main
 from hdrvo_cli.degrade import degrade_image
+from hdrvo_cli.enhancers.registry import create_enhancer
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.modelfiles import VARIANTS, models_dir
 from hdrvo_cli.tone import train as tone_train
@@ -582,8 +583,6 @@ def test_shipped_weights_brighten_the_dark_and_keep_detail(euroc_dir):
 
 @pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")
 def test_registry_passes_tone_settings_and_refuses_unknown_options():
-    from hdrvo_cli.enhancers.registry import create_enhancer
-
     rng = np.random.default_rng(0)
     image = cv2.GaussianBlur(rng.random((96, 128)).astype(np.float32), (0, 0), 2) * 0.3
     profile = create_enhancer("tone-net-feature", device="cpu", precision="fp32")

@@ -39,6 +39,8 @@ STRETCH = {"direct": 0.0, "balanced": 0.0, "feature": 0.002}
 # profile: DSO selects pixels 7 gray levels above their block's median gradient (near 1 level
 # on a bare wall), and a frame without one strong edge leaves it too few
 MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
+# ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
+SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change")
 
 
 class ToneEnhancer(Enhancer):
@@ -129,10 +131,7 @@ class ToneEnhancer(Enhancer):
         self._grid = None
 
     def settings(self) -> dict[str, float | str]:
-        return {"profile": self.profile, "smoothing": self.smoothing, "denoise": self.denoise,
-                "guided": self.guided, "stretch": self.stretch,
-                "min_gradient": self.min_gradient,
-                "light_change": self.light_change}
+        return {"profile": self.profile, **{name: getattr(self, name) for name in SETTINGS}}
 
     def prefiltered(self, image: np.ndarray) -> np.ndarray:
         """``image`` after the :attr:`denoise` and :attr:`guided` pre-filters (``image``
@@ -176,8 +175,6 @@ class ToneEnhancer(Enhancer):
 # what the registry passes every network; the torch networks' device and precision do not
 # apply to tone-net (NumPy and OpenCV) and are ignored
 _NETWORK_OPTIONS = ("device", "precision")
-# ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
-SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change")
 
 
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
