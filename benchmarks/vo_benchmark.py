@@ -267,7 +267,7 @@ def main() -> None:
     parser.add_argument("--orb-trials", type=int, default=1,
                         help="ORB-SLAM3 runs per cell and input, median taken (given the same "
                              "frames it often varies little: --orb-dithers shows more)")
-    for system, flag, default in (("dso", "--dso-dithers", 0), ("orbslam3", "--orb-dithers", 4)):
+    for system, flag, default in (("dso", "--dso-dithers", 0), ("orbslam3", "--orb-dithers", 14)):
         parser.add_argument(flag, type=int, default=default, dest=f"dithers_{system}",
                             metavar="N",
                             help=f"also run the {LABELS[system]} trials on N copies of each "
