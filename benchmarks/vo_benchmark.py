@@ -7,7 +7,8 @@ been rendered). For each VO system it runs :func:`hdrvo_cli.evaluate.evaluate` i
 paper's Tables I/II side by side: ``OUT/vo_benchmark.md``, ``.csv`` and ``.json``, cells
 ``ATE % of path length / % frames tracked``, best of each in bold, "-" where VO failed.
 With ``--judge MODEL`` it also checks MODEL against issue 10's goals and prints how far off
-each one is; ``--update MODEL`` re-runs one retrained method in an earlier run's OUT (its
+each one is, and how settled each verdict is over bootstrap copies of the cells' trials
+(``--resamples``); ``--update MODEL`` re-runs one retrained method in an earlier run's OUT (its
 cells replaced, the others kept; its plots in ``OUT/<vo>/group_N/update/``).
 
     python benchmarks/vo_benchmark.py --out /tmp/vo_bench \\
@@ -26,6 +27,8 @@ import sys
 import time
 from datetime import datetime, timezone
 from pathlib import Path
+
+import numpy as np
 
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.evaluate import evaluate, method_labels
@@ -189,27 +192,23 @@ def tables(results: dict, methods: list[str]) -> tuple[str, list[list]]:
     return "\n".join(lines), csv_rows
 
 
-def judge(results: dict, models: str | dict[str, str]) -> list[str]:
-    """Issue 10's goals for a method against the classical methods, one line each;
-    ``models``: one method, or the method to judge per VO system (a model's profiles:
-    ``{"dso": "tone-net-direct", "orbslam3": "tone-net-feature"}``)."""
-    values = _cell_values(results)
-    report, ate_wins, ate_rows, means = [], 0, 0, []
+def _model(models: str | dict[str, str], system: str) -> str:
+    return models if isinstance(models, str) else models[system]
+
+
+def _verdicts(results: dict, values: dict, models: str | dict[str, str]
+              ) -> tuple[list[tuple[str, str, list[str], str, bool | None]], int, int]:
+    """Issue 10's goals on cell values ``(system, sequence, method) -> (ATE %, tracked %)``:
+    per row ``(system, sequence, problems, best classical method, ATE won)`` (no problems:
+    the tracking goal holds; ATE won None: not an ATE row), and the ATE wins and rows."""
+    rows, ate_wins, ate_rows = [], 0, 0
     for system, data in results.items():
-        model = models if isinstance(models, str) else models[system]
-        mine_means, classical_means = [], []
+        model = _model(models, system)
         for seq in (s["name"] for s in data["sequences"]):
-            mine_mean = _trial_mean(results, system, seq, model)
-            best_mean = max((m for m in (_trial_mean(results, system, seq, c) for c in CLASSICAL)
-                             if m is not None), default=None)
-            if mine_mean is not None and best_mean is not None:
-                mine_means.append(mine_mean)
-                classical_means.append(best_mean)
             mine_ate, mine_t = values[system, seq, model]
-            others = [v for (s, q, m), v in values.items() if s == system and q == seq]
+            best_any = max(t for (s, q, _), (_, t) in values.items() if s == system and q == seq)
             classical = {m: values[system, seq, m] for m in CLASSICAL
                          if (system, seq, m) in values}
-            best_any = max(t for _, t in others)
             best_name = max(classical, key=lambda m: classical[m][1])
             best_classical = classical[best_name][1]
             problems = []
@@ -218,26 +217,113 @@ def judge(results: dict, models: str | dict[str, str]) -> list[str]:
             if mine_t < best_classical - 5:
                 problems.append(f"{best_classical - mine_t:.0f} points below the best classical")
             tracked_classical = [a for a, t in classical.values() if a is not None and t >= 50]
+            won = None
             if tracked_classical:
+                won = mine_ate is not None and mine_t >= 50 and mine_ate <= min(tracked_classical)
                 ate_rows += 1
-                if mine_ate is not None and mine_t >= 50 and mine_ate <= min(tracked_classical):
-                    ate_wins += 1
-            verdict = "ok" if not problems else "; ".join(problems)
-            spread = {m: _trial_range(results, system, seq, m) for m in (model, best_name)}
-            if problems and all(spread.values()):  # is the miss within the run-to-run spread?
-                verdict += " (runs: " + ", ".join(f"{m} {r}" for m, r in spread.items()) + ")"
-            report.append(f"{LABELS[system]:9s} {seq}: {model} {_fmt(mine_ate, mine_t, 0, 0)} "
-                          f"-> {verdict}")
-        if mine_means:
-            means.append(f"{LABELS[system]}: {model} {sum(mine_means) / len(mine_means):.1f} %, "
-                         "the best classical method per row "
-                         f"{sum(classical_means) / len(classical_means):.1f} %")
+                ate_wins += won
+            rows.append((system, seq, problems, best_name, won))
+    return rows, ate_wins, ate_rows
+
+
+def _resampled_values(results: dict, resamples: int, seed: int) -> list[dict] | None:
+    """``resamples`` bootstrap copies of :func:`_cell_values`: each cell's runs drawn again
+    with replacement and their medians taken as the cell's are (tracked % over every run, a
+    failed one 0; ATE % over the runs with one); None where a cell has no per-run results."""
+    rng = np.random.default_rng(seed)
+    drawn = {}
+    for system, data in results.items():
+        for cell in data["cells"]:
+            runs = cell["vo"].get("runs") or []
+            if not runs:
+                return None
+            tracked = np.array([run.get("tracked_percent") or 0.0 for run in runs])
+            ate = np.array([np.nan if run.get("ate_percent") is None else run["ate_percent"]
+                            for run in runs])
+            picks = rng.integers(0, len(runs), (resamples, len(runs)))
+            ates = ate[picks]
+            has_ate = ~np.isnan(ates).all(axis=1)
+            ate_median = np.full(resamples, np.nan)
+            ate_median[has_ate] = np.nanmedian(ates[has_ate], axis=1)
+            drawn[system, cell["sequence"], cell["method"]] = (
+                ate_median, np.median(tracked[picks], axis=1))
+    return [{key: (None if np.isnan(ate[r]) else float(ate[r]), float(tracked[r]))
+             for key, (ate, tracked) in drawn.items()} for r in range(resamples)]
+
+
+def _robustness(results: dict, models: str | dict[str, str], resamples: int,
+                seed: int) -> list[str]:
+    """How far the judge's counts move when every cell's runs are drawn again: over
+    ``resamples`` bootstrap copies (:func:`_resampled_values`), the 5-95 % range of the rows
+    meeting the tracking goal and of the ATE wins, the share of copies meeting the ATE goal,
+    and each row whose tracking verdict holds, or whose ATE is won, in more than 5 % and
+    less than 95 % of them; nothing where a cell has no per-run results."""
+    copies = _resampled_values(results, resamples, seed)
+    if copies is None:
+        return []
+    verdicts = [_verdicts(results, values, models) for values in copies]
+    met = np.array([sum(not row[2] for row in rows) for rows, _, _ in verdicts])
+    wins = np.array([w for _, w, _ in verdicts])
+    holds: dict[tuple[str, str], int] = {}
+    won: dict[tuple[str, str], int] = {}
+    for rows, _, _ in verdicts:
+        for system, seq, problems, _, ate_won in rows:
+            holds[system, seq] = holds.get((system, seq), 0) + (not problems)
+            won[system, seq] = won.get((system, seq), 0) + bool(ate_won)
+    ate_rows = np.array([r for _, _, r in verdicts])
+    goal = wins >= np.ceil(2 * ate_rows / 3)
+
+    def span(counts: np.ndarray) -> str:
+        low, high = (f"{q:.0f}" for q in np.percentile(counts, (5, 95)))
+        return low if low == high else f"{low}-{high}"
+
+    def unsettled(counts: dict[tuple[str, str], int]) -> str:
+        rows = [f"{LABELS[s]} {q} {100 * n / resamples:.0f} %" for (s, q), n in counts.items()
+                if 0.05 < n / resamples < 0.95]
+        return ", ".join(rows) if rows else "none"
+
+    return [f"Over {resamples} resamples of every cell's runs (drawn with replacement; 5-95 %): "
+            f"the tracking goal on {span(met)} of {len(holds)} rows; ATE on {span(wins)} of "
+            f"{span(ate_rows)} rows, the ATE goal met in {goal.sum()} of the {resamples}",
+            f"Rows whose tracking verdict holds in only some resamples: {unsettled(holds)}",
+            f"Rows whose ATE is won in only some resamples: {unsettled(won)}"]
+
+
+def judge(results: dict, models: str | dict[str, str], resamples: int = 0,
+          seed: int = 0) -> list[str]:
+    """Issue 10's goals for a method against the classical methods, one line each;
+    ``models``: one method, or the method to judge per VO system (a model's profiles:
+    ``{"dso": "tone-net-direct", "orbslam3": "tone-net-feature"}``). With ``resamples``,
+    also how settled the verdicts are (:func:`_robustness`)."""
+    values = _cell_values(results)
+    rows, ate_wins, ate_rows = _verdicts(results, values, models)
+    report = []
+    for system, seq, problems, best_name, _ in rows:
+        model = _model(models, system)
+        verdict = "ok" if not problems else "; ".join(problems)
+        spread = {m: _trial_range(results, system, seq, m) for m in (model, best_name)}
+        if problems and all(spread.values()):  # is the miss within the run-to-run spread?
+            verdict += " (runs: " + ", ".join(f"{m} {r}" for m, r in spread.items()) + ")"
+        report.append(f"{LABELS[system]:9s} {seq}: {model} "
+                      f"{_fmt(*values[system, seq, model], 0, 0)} -> {verdict}")
     report.append(f"ATE no worse than the best classical method on {ate_wins} of {ate_rows} "
                   f"rows (goal: >= {math.ceil(2 * ate_rows / 3)})")
+    means = []
+    for system, data in results.items():
+        model = _model(models, system)
+        pairs = [(_trial_mean(results, system, seq, model),
+                  max((m for m in (_trial_mean(results, system, seq, c) for c in CLASSICAL)
+                       if m is not None), default=None))
+                 for seq in (s["name"] for s in data["sequences"])]
+        pairs = [(mine, best) for mine, best in pairs if mine is not None and best is not None]
+        if pairs:
+            means.append(f"{LABELS[system]}: {model} "
+                         f"{sum(m for m, _ in pairs) / len(pairs):.1f} %, the best classical "
+                         f"method per row {sum(b for _, b in pairs) / len(pairs):.1f} %")
     if means:  # less at the mercy of one median than the counts (not a goal)
         report.append("Tracked % averaged over every trial of every row (a failed trial 0): "
                       + "; ".join(means))
-    return report
+    return report + (_robustness(results, models, resamples, seed) if resamples else [])
 
 
 def _judged(text: str) -> str | dict[str, str]:
@@ -279,6 +365,10 @@ def main() -> None:
                         help="check this method (or one per VO system, e.g. "
                              "dso=tone-net-direct,orbslam3=tone-net-feature) against issue "
                              "10's goals")
+    parser.add_argument("--resamples", type=int, default=1000, metavar="N",
+                        help="with --judge: also judge N bootstrap copies of the cells (each "
+                             "cell's runs drawn again with replacement) and print how far the "
+                             "counts move and which rows' verdicts are not settled (0: off)")
     parser.add_argument("--resume", action="store_true",
                         help="keep row groups an earlier run finished (OUT/<vo>/group_N)")
     parser.add_argument("--update", type=lambda text: text.split(","),
@@ -300,7 +390,7 @@ def main() -> None:
         sys.exit(f"vo_benchmark: error: {exc}")
     # columns by the labels evaluate gives cells (a weights file: its stem)
     markdown, csv_rows = tables(results, list(method_labels(methods)))
-    verdict = judge(results, args.judge) if args.judge else []
+    verdict = judge(results, args.judge, args.resamples) if args.judge else []
     header = (f"Measured {datetime.now(timezone.utc):%Y-%m-%d} on {platform.node()} "
               f"({os.cpu_count()} CPU cores, {platform.processor() or platform.machine()}), "
               f"{time.monotonic() - started:.0f} s: `python benchmarks/vo_benchmark.py "

@@ -66,3 +66,30 @@ def test_judge_shows_the_trial_spread_of_a_miss(bench):
     # every trial counts in the average, a failed one as 0: (0 + 95.3 + 0) / 3
     assert lines[-1] == ("Tracked % averaged over every trial of every row (a failed trial 0): "
                          "DSO: tone-net 31.8 %, the best classical method per row 46.0 %")
+
+
+def test_judge_resamples_the_runs_to_show_unsettled_rows(bench):
+    def runs(*tracked: float) -> list[dict]:
+        return [{"tracked_percent": t, "ate_percent": 1.0 if t else None} for t in tracked]
+
+    results = {"dso": _results({"steady": {"none": (1.0, 90.0), "tone-net": (1.0, 95.0)},
+                                "doubtful": {"none": (1.0, 90.0), "tone-net": (1.0, 95.0)}})}
+    per_cell = {("steady", "none"): runs(90, 90, 90), ("steady", "tone-net"): runs(95, 95, 95),
+                ("doubtful", "none"): runs(90, 90, 90),
+                ("doubtful", "tone-net"): runs(0, 95, 95)}
+    for cell in results["dso"]["cells"]:
+        cell["vo"]["runs"] = per_cell[cell["sequence"], cell["method"]]
+    lines = bench.judge(results, "tone-net", resamples=2000, seed=1)
+    assert lines[0].endswith("-> ok") and lines[1].endswith("-> ok")
+    spread, unsettled, ate = lines[-3:]
+    # the median of three runs drawn from (0, 95, 95) is 0 with probability 7/27
+    assert "the tracking goal on 1-2 of 2 rows" in spread
+    # a tone-net median of 0 % also loses that row's ATE (a row tracked < 50 % cannot win it)
+    assert "ATE on 1-2 of 2 rows, the ATE goal met in " in spread
+    assert 1400 <= int(spread.split("met in ")[1].split()[0]) <= 1560  # 20/27 of 2000
+    assert unsettled.startswith("Rows whose tracking verdict holds in only some resamples: "
+                                "DSO doubtful ")
+    share = float(unsettled.rsplit(" ", 2)[-2])
+    assert 70 <= share <= 78
+    assert ate.startswith("Rows whose ATE is won in only some resamples: DSO doubtful ")
+    assert bench.judge(results, "tone-net") == lines[:-3]  # resampling only adds lines
