@@ -9,7 +9,8 @@ paper's Tables I/II side by side: ``OUT/vo_benchmark.md``, ``.csv`` and ``.json`
 With ``--judge MODEL`` it also checks MODEL against issue 10's goals and prints how far off
 each one is, and how settled each verdict is over bootstrap copies of the cells' trials
 (``--resamples``); ``--update MODEL`` re-runs one retrained method in an earlier run's OUT (its
-cells replaced, the others kept; its plots in ``OUT/<vo>/group_N/update/``).
+cells replaced, the others kept; its trials and plots in
+``OUT/<vo>/group_N/update/<methods>/``, so a later update keeps an earlier one's).
 
     python benchmarks/vo_benchmark.py --out /tmp/vo_bench \\
         --dso-bin ~/dso-build/dso/build/bin/dso_dataset \\
@@ -105,7 +106,7 @@ def run(out: Path, methods: list[str], groups: list[tuple[Path, list[str], set[s
                 continue
             update = bool(args.update) and done
             todo = [m for m in (args.update if update else methods) if m not in skip]
-            target = _share_cache(out, sub / "update") if update else sub
+            target = _share_cache(out, sub / "update" / "+".join(todo)) if update else sub
             evaluate([path], target, methods=todo, degradations=degradations, vo=system,
                      trials=args.trials[system], dithers=args.dithers[system], jobs=args.jobs,
                      timeout=args.timeout, overwrite=True, **options)
