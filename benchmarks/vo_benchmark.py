@@ -376,6 +376,8 @@ def main() -> None:
                         help="re-run only these methods (e.g. a retrained model) in an earlier "
                              "run's OUT and replace their cells")
     args = parser.parse_args()
+    if args.resamples < 0:
+        parser.error(f"--resamples must be >= 0, got {args.resamples}")
     args.vo = [v.strip() for v in args.vo.split(",") if v.strip()]
     args.trials = {"dso": args.dso_trials, "orbslam3": args.orb_trials}
     args.dithers = {system: getattr(args, f"dithers_{system}") for system in SYSTEMS}
