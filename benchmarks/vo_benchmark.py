@@ -135,13 +135,22 @@ def _cell_values(results: dict) -> dict[tuple[str, str, str], tuple[float | None
     return values
 
 
+def _run_tracked(cell: dict) -> list[float]:
+    """The tracked % of each of ``cell``'s trials (a failed trial counts 0); empty without
+    per-trial runs."""
+    return [run.get("tracked_percent") or 0.0 for run in cell["vo"].get("runs") or []]
+
+
 def _trials(results: dict, system: str, sequence: str, method: str) -> list[float]:
-    """The tracked % of each of a cell's trials (a failed trial counts 0); empty without
-    per-trial runs or without the cell."""
+    """:func:`_run_tracked` of the cell ``(system, sequence, method)``; empty without it."""
     cell = next((c for c in results[system]["cells"]
                  if c["sequence"] == sequence and c["method"] == method), None)
-    runs = [] if cell is None else cell["vo"].get("runs", [])
-    return [run.get("tracked_percent") or 0.0 for run in runs]
+    return [] if cell is None else _run_tracked(cell)
+
+
+def _ate_goal(ate_rows: int) -> int:
+    """The ATE wins the goal asks for: two thirds of the ATE rows, rounded up."""
+    return math.ceil(2 * ate_rows / 3)
 
 
 def _trial_range(results: dict, system: str, sequence: str, method: str) -> str:
@@ -238,7 +247,7 @@ def _resampled_values(results: dict, resamples: int, seed: int) -> list[dict] | 
             runs = cell["vo"].get("runs") or []
             if not runs:
                 return None
-            tracked = np.array([run.get("tracked_percent") or 0.0 for run in runs])
+            tracked = np.array(_run_tracked(cell))
             ate = np.array([np.nan if run.get("ate_percent") is None else run["ate_percent"]
                             for run in runs])
             picks = rng.integers(0, len(runs), (resamples, len(runs)))
@@ -272,7 +281,7 @@ def _robustness(results: dict, models: str | dict[str, str], resamples: int,
             holds[system, seq] = holds.get((system, seq), 0) + (not problems)
             won[system, seq] = won.get((system, seq), 0) + bool(ate_won)
     ate_rows = np.array([r for _, _, r in verdicts])
-    goal = wins >= np.ceil(2 * ate_rows / 3)
+    goal = sum(w >= _ate_goal(r) for _, w, r in verdicts)
 
     def span(counts: np.ndarray) -> str:
         low, high = (f"{q:.0f}" for q in np.percentile(counts, (5, 95)))
@@ -285,7 +294,7 @@ def _robustness(results: dict, models: str | dict[str, str], resamples: int,
 
     return [f"Over {resamples} resamples of every cell's runs (drawn with replacement; 5-95 %): "
             f"the tracking goal on {span(met)} of {len(holds)} rows; ATE on {span(wins)} of "
-            f"{span(ate_rows)} rows, the ATE goal met in {goal.sum()} of the {resamples}",
+            f"{span(ate_rows)} rows, the ATE goal met in {goal} of the {resamples}",
             f"Rows whose tracking verdict holds in only some resamples: {unsettled(holds)}",
             f"Rows whose ATE is won in only some resamples: {unsettled(won)}"]
 
@@ -308,7 +317,7 @@ def judge(results: dict, models: str | dict[str, str], resamples: int = 0,
         report.append(f"{LABELS[system]:9s} {seq}: {model} "
                       f"{_fmt(*values[system, seq, model], 0, 0)} -> {verdict}")
     report.append(f"ATE no worse than the best classical method on {ate_wins} of {ate_rows} "
-                  f"rows (goal: >= {math.ceil(2 * ate_rows / 3)})")
+                  f"rows (goal: >= {_ate_goal(ate_rows)})")
     means = []
     for system, data in results.items():
         model = _model(models, system)
