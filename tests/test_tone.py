@@ -23,7 +23,7 @@ from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.modelfiles import VARIANTS, models_dir
 from hdrvo_cli.tone import train as tone_train
 from hdrvo_cli.tone.curve import KEY_DELTA, LOW_H, LOW_W, apply_curve, low_view, noise_map
-from hdrvo_cli.tone.data import CROP, collect_images, training_batch
+from hdrvo_cli.tone.data import CROP, collect_images, target, training_batch
 from hdrvo_cli.tone.enhancer import (
     DEFAULT_PROFILE,
     DENOISE,
@@ -161,7 +161,8 @@ def test_profiles_change_the_output_and_need_a_network_that_has_them():
 def test_profile_target_goes_from_the_direct_to_the_feature_clip():
     images = [np.random.default_rng(5).random((240, 320)).astype(np.float32)]
     inputs, targets = training_batch(images, 4, np.random.default_rng(0),
-                                     torch.Generator().manual_seed(0), clips=(2.0, 4.0))
+                                     torch.Generator().manual_seed(0),
+                                     looks=((2.0, (4, 3)), (4.0, (4, 3))))
     assert targets.shape == (4, 2, *CROP)
     spread = targets.std(dim=(2, 3)).mean(0)
     assert spread[1] > spread[0]  # the feature end's target has more local contrast
@@ -170,6 +171,45 @@ def test_profile_target_goes_from_the_direct_to_the_feature_clip():
         _, parts = tone_train.tone_loss(_Echo(), inputs, targets, options, torch.full((4,), t))
         fit = float((inputs - torch.cat([targets[:, channel:channel + 1]] * 2)).abs().mean())
         assert parts["fit"] == pytest.approx(fit, rel=1e-5)
+
+
+def test_feature_tiles_set_the_feature_ends_target_grid():
+    yy, xx = np.mgrid[:CROP[0], :CROP[1]] / CROP[1]
+    noise = np.random.default_rng(6).random(CROP)
+    crop = np.clip(0.2 + 0.6 * xx * yy + 0.05 * noise, 0, 1).astype(np.float32)  # shading
+    levels = np.rint(crop * 255).astype(np.uint8)
+    reference = cv2.createCLAHE(2.0, (8, 6)).apply(levels).astype(np.float32) / 255
+    looks = tone_train._looks(ToneOptions(feature_noise_weight=0.5, feature_tiles=(8, 6)))
+    assert looks == ((2.0, (4, 3)), (2.0, (8, 6)))
+    np.testing.assert_array_equal(target(crop, looks[1]), reference)
+    assert np.abs(target(crop, looks[0]) - reference).mean() > 0.01  # finer tiles
+    with pytest.raises(HdrvoError, match="feature-noise-weight"):
+        train_tone(Path("unused"), Path("unused"), ToneOptions(feature_tiles=(8, 6)))
+
+
+def test_capture_target_is_each_captures_own_clahe_at_the_feature_end():
+    images = [np.random.default_rng(7).random((240, 320)).astype(np.float32)]
+    inputs, clean = training_batch(images, 4, np.random.default_rng(0),
+                                   torch.Generator().manual_seed(0))
+    options = ToneOptions(feature_noise_weight=0.5, feature_tiles=(8, 6),
+                          feature_target="capture")
+    targets = tone_train.capture_targets(options, inputs, clean)
+    assert targets.shape == (8, 2, *CROP)
+    np.testing.assert_array_equal(targets[:, 0], torch.cat([clean, clean])[:, 0])
+    clahe = cv2.createCLAHE(2.0, (8, 6))
+    for capture, own in zip(inputs[:, 0].numpy(), targets[:, 1].numpy(), strict=True):
+        levels = np.rint(capture * 255).astype(np.uint8)
+        np.testing.assert_array_equal(own, clahe.apply(levels).astype(np.float32) / 255)
+    for t, channel in ((0.0, 0), (1.0, 1)):  # the loss fits the blend each capture's t picks
+        _, parts = tone_train.tone_loss(_Echo(), inputs, targets, options, torch.full((4,), t))
+        fit = float((inputs - targets[:, channel:channel + 1]).abs().mean())
+        assert parts["fit"] == pytest.approx(fit, rel=1e-5)
+        noise_weight = 3.0 + (0.5 - 3.0) * t  # not a teacher's targets: every term stays
+        assert parts["loss"] == pytest.approx(parts["fit"] + parts["grad"] + 0.5 * parts[
+            "invariance"] + noise_weight * parts["noise"], rel=1e-5)
+    assert tone_train.capture_targets(ToneOptions(), inputs, clean) is clean
+    with pytest.raises(HdrvoError, match="--feature-target needs --feature-noise-weight"):
+        train_tone(Path("unused"), Path("unused"), ToneOptions(feature_target="capture"))
 
 
 def test_profile_noise_weight_goes_from_direct_to_feature():

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import HdrvoError
+from .params import size_callback
 
 
 def _ints(text: str, what: str) -> list[int]:
@@ -81,6 +82,14 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--feature-clip", type=click.FloatRange(0, min_open=True), metavar="C",
               help="tone-net with --feature-noise-weight: the target's CLAHE clip limit at "
                    "the feature end (default: the direct end's 2, i.e. the same target).")
+@click.option("--feature-tiles", callback=size_callback, metavar="XxY",
+              help="tone-net with --feature-noise-weight: the target's CLAHE tile grid at "
+                   "the feature end (default: the direct end's 4x3).")
+@click.option("--feature-target", type=click.Choice(["clean", "capture"]), default="clean",
+              show_default=True,
+              help="tone-net with --feature-noise-weight: whose CLAHE is the target at the "
+                   "feature end: the clean image's (brightness as if well exposed) or each "
+                   "capture's own (CLAHE's look on the frame as captured).")
 @click.option("--teacher", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="tone-net: distil these tone-net weights (e.g. an ensemble): each "
                    "capture's target is the teacher's output instead of the CLAHE target.")
@@ -117,7 +126,9 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
             val_samples: int,
             crop: str | None, set_name: str | None, ssim_weight: float, noise_weight: float,
             noise_margin: float, feature_noise_weight: float | None,
-            feature_clip: float | None, teacher: Path | None, normalize_exposure: bool,
+            feature_clip: float | None, feature_tiles: tuple[int, int] | None,
+            feature_target: str,
+            teacher: Path | None, normalize_exposure: bool,
             padding: str, shift_weight: float, feature_shift_weight: float | None,
             members: int,
             precision: str, seed: int,
@@ -138,7 +149,8 @@ def command(data: Path, model: str, stage: str | None, stages: str | None, out: 
                               noise_weight=noise_weight,
                               noise_margin=noise_margin / 255,
                               feature_noise_weight=feature_noise_weight,
-                              feature_clip=feature_clip,
+                              feature_clip=feature_clip, feature_tiles=feature_tiles,
+                              feature_target=feature_target,
                               normalize_exposure=normalize_exposure, padding=padding,
                               shift_weight=shift_weight,
                               feature_shift_weight=feature_shift_weight,

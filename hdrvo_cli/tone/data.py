@@ -53,16 +53,20 @@ def collect_images(root: Path, min_side: int = 120) -> list[np.ndarray]:
     return images
 
 
+TargetLook = tuple[float, tuple[int, int]]  # a target's CLAHE (clip limit, (tiles x, tiles y))
+TARGET_LOOK: TargetLook = (TARGET_CLIP, TARGET_TILES)
+
+
 @functools.cache
-def _target_clahe(clip: float) -> cv2.CLAHE:
-    return cv2.createCLAHE(clip, TARGET_TILES)
+def _target_clahe(look: TargetLook) -> cv2.CLAHE:
+    return cv2.createCLAHE(*look)
 
 
-def target(crop: np.ndarray, clip: float = TARGET_CLIP) -> np.ndarray:
+def target(crop: np.ndarray, look: TargetLook = TARGET_LOOK) -> np.ndarray:
     """The training target for a clean ``(h, w)`` float32 [0, 1] crop (see module doc):
-    CLAHE at clip limit ``clip`` on :data:`TARGET_TILES`."""
+    CLAHE at ``look``'s clip limit and tile grid (default :data:`TARGET_LOOK`)."""
     levels = np.rint(crop * 255).astype(np.uint8)
-    return _target_clahe(clip).apply(levels).astype(np.float32) / 255.0
+    return _target_clahe(look).apply(levels).astype(np.float32) / 255.0
 
 
 def random_crops(images: list[np.ndarray], count: int, rng: np.random.Generator) -> np.ndarray:
@@ -169,15 +173,15 @@ def capture(clean: torch.Tensor, lighting: Lighting, gen: torch.Generator) -> to
 
 def training_batch(
     images: list[np.ndarray], pairs: int, rng: np.random.Generator, gen: torch.Generator,
-    clips: tuple[float, ...] = (TARGET_CLIP,),
+    looks: tuple[TargetLook, ...] = (TARGET_LOOK,),
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """``(inputs, targets)``: ``(2 * pairs, 1, h, w)`` captures (two per crop, the second half
-    pairing with the first) and ``(pairs, len(clips), h, w)`` targets (one per CLAHE clip
-    limit), float32 [0, 1]. The first ``pairs // 2`` pairs are *noise pairs* (the same
+    pairing with the first) and ``(pairs, len(looks), h, w)`` targets (one per CLAHE
+    look), float32 [0, 1]. The first ``pairs // 2`` pairs are *noise pairs* (the same
     lighting, fresh noise: their difference is the noise the output carries), the others
     *lighting pairs* (independent lighting)."""
     crops = random_crops(images, pairs, rng)
-    targets = torch.from_numpy(np.stack([[target(c, clip) for clip in clips] for c in crops]))
+    targets = torch.from_numpy(np.stack([[target(c, look) for look in looks] for c in crops]))
     clean = torch.from_numpy(crops)[:, None]
     h, w = CROP
     first, second = random_lighting(pairs, h, w, gen), random_lighting(pairs, h, w, gen)

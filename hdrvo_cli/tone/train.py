@@ -28,9 +28,11 @@ brightness when the camera moves it across the image, which is DSO's brightness 
 *profiles*: each pair draws a noise tolerance ``t`` in [0, 1], the network sees it as an
 input, and ``w_noise(t)`` goes linearly from ``noise_weight`` (``t = 0``, direct VO: DSO
 wants little noise) to ``feature_noise_weight`` (``t = 1``, feature VO: ORB-SLAM wants
-contrast and corners even where that passes on noise); with ``feature_clip`` the target's
-CLAHE clip limit goes along, from :data:`~hdrvo_cli.tone.data.TARGET_CLIP` to
-``feature_clip`` (the target image is the blend of the two). One network then serves both
+contrast and corners even where that passes on noise); with ``feature_clip`` and / or
+``feature_tiles`` the target's CLAHE goes along, from :data:`~hdrvo_cli.tone.data.TARGET_LOOK`
+at ``t = 0`` to that clip limit and tile grid at ``t = 1`` (the target image is the blend of
+the two); with ``feature_target="capture"`` that look is applied to each capture itself
+(:func:`capture_targets`) instead of the clean crop. One network then serves both
 families, chosen per run (:data:`hdrvo_cli.tone.enhancer.PROFILES`).
 
 With ``teacher`` (distillation) each capture's target is instead the teacher's output for
@@ -55,7 +57,7 @@ from ..errors import HdrvoError
 from ..frames.atomic import atomic_path, atomic_write_csv
 from ..progress import progress_bar
 from .curve import VIEW_CHANNELS
-from .data import TARGET_CLIP, collect_images, training_batch
+from .data import TARGET_LOOK, TargetLook, collect_images, target, training_batch
 from .model import ToneEnsemble, ToneNet
 from .weights import (
     exposure_normalized,
@@ -70,6 +72,7 @@ log = logging.getLogger("hdrvo")
 GRAD_SCALES = (1, 2, 4)
 SHIFT_RANGE = (4, 32)  # pixels of the 192 x 256 crop, each axis, for the shift term
 VALIDATION_SHIFT = (16, 16)
+FEATURE_TARGETS = ("clean", "capture")  # whose CLAHE look is the target at tolerance 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,6 +89,9 @@ class ToneOptions:
     noise_margin: float = 0.0  # [0, 1]: per-pixel noise differences below this are free
     feature_noise_weight: float | None = None  # the noise weight at tolerance 1 (profiles)
     feature_clip: float | None = None  # the target's CLAHE clip limit at tolerance 1
+    feature_tiles: tuple[int, int] | None = None  # its CLAHE tile grid (x, y) at tolerance 1
+    feature_target: str = "clean"  # tolerance 1's target: that CLAHE of the clean crop or
+    # of each capture itself (FEATURE_TARGETS)
     normalize_exposure: bool = False  # scale each frame to a fixed log-average first
     padding: str = "zeros"  # the convolutions' padding (curve.PADDINGS)
     shift_weight: float = 0.0  # the shift-consistency term (0: off)
@@ -127,21 +133,23 @@ def tone_loss(net: ToneNet, inputs: torch.Tensor, targets: torch.Tensor,
               ) -> tuple[torch.Tensor, dict[str, float]]:
     """The loss above for ``inputs`` ``(2P, 1, h, w)``, ``targets`` ``(P, 1, h, w)`` (or
     ``(P, 2, h, w)``: the targets at tolerance 0 and 1, blended by ``tolerance``; or
-    ``(2P, 1, h, w)``: one per capture, a teacher's outputs) and, for a network with
+    ``(2P, 1 or 2, h, w)``: one per capture, a teacher's outputs or
+    :func:`capture_targets`) and, for a network with
     profiles, each pair's ``tolerance`` ``(P,)`` in [0, 1]; ``shift`` ``(dy, dx)``: the
     crop offset of the shift term (used where :func:`shift_on`)."""
     pairs = inputs.shape[0] // 2
-    if targets.shape[1] == 2:
-        targets = torch.lerp(targets[:, :1], targets[:, 1:], tolerance[:, None, None, None])
     both_t = None if tolerance is None else torch.cat([tolerance, tolerance])
+    if targets.shape[1] == 2:
+        t = tolerance if targets.shape[0] == pairs else both_t
+        targets = torch.lerp(targets[:, :1], targets[:, 1:], t[:, None, None, None])
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=options.bf16):
         y, grid = net(inputs, both_t)
     y = y.float()
     noisy = pairs // 2  # the first pairs share their lighting (data.training_batch)
-    # one target per capture: a teacher's outputs, which already carry its invariance and
-    # smoothness (those terms are dropped)
-    distil = targets.shape[0] == 2 * pairs
-    both = targets if distil else torch.cat([targets, targets])
+    # a teacher's outputs, one per capture, already carry its invariance and smoothness
+    # (those terms are dropped)
+    distil = options.teacher is not None
+    both = targets if targets.shape[0] == 2 * pairs else torch.cat([targets, targets])
     fit = F.l1_loss(y, both)
     grad = sum(F.l1_loss(_diffs(F.avg_pool2d(y, k)), _diffs(F.avg_pool2d(both, k)))
                for k in GRAD_SCALES)
@@ -177,9 +185,38 @@ def random_shift(gen: torch.Generator) -> tuple[int, int]:
     return dy, dx
 
 
-def _clips(options: ToneOptions) -> tuple[float, ...]:
-    """The target's CLAHE clip limits: at tolerance 0, and at 1 where they differ."""
-    return (TARGET_CLIP,) if options.feature_clip is None else (TARGET_CLIP, options.feature_clip)
+def capture_targets(options: ToneOptions, inputs: torch.Tensor,
+                    targets: torch.Tensor) -> torch.Tensor:
+    """The targets for ``feature_target="capture"``: ``(2P, 2, h, w)``, each capture's own
+    at tolerance 0 (the clean crop's, as ever) and at 1 the feature end's CLAHE look of the
+    capture itself, from ``inputs`` ``(2P, 1, h, w)`` (8-bit levels in [0, 1]) and the clean
+    ``targets`` ``(P, 1, h, w)``; other settings return ``targets`` as they are. CLAHE is a
+    field of monotone per-pixel curves, as tone-net's output is, so the feature end can
+    match it on a clean capture and trades it only for the noise term."""
+    if options.feature_target == "clean":
+        return targets
+    look = _feature_end_look(options)
+    own = np.stack([target(c, look) for c in inputs[:, 0].numpy()])
+    return torch.cat([torch.cat([targets, targets]), torch.from_numpy(own)[:, None]], 1)
+
+
+def _feature_look(options: ToneOptions) -> bool:
+    """Whether the target's CLAHE at tolerance 1 differs from :data:`TARGET_LOOK`."""
+    return options.feature_clip is not None or options.feature_tiles is not None
+
+
+def _feature_end_look(options: ToneOptions) -> TargetLook:
+    """The target's CLAHE look at tolerance 1."""
+    clip, tiles = TARGET_LOOK
+    return options.feature_clip or clip, tuple(options.feature_tiles or tiles)
+
+
+def _looks(options: ToneOptions) -> tuple[TargetLook, ...]:
+    """The CLAHE looks of the clean crop's targets: at tolerance 0, and at 1 where that one
+    differs and is the clean crop's (``feature_target="clean"``)."""
+    if not _feature_look(options) or options.feature_target != "clean":
+        return (TARGET_LOOK,)
+    return TARGET_LOOK, _feature_end_look(options)
 
 
 def _tolerance(options: ToneOptions, pairs: int, gen: torch.Generator) -> torch.Tensor | None:
@@ -225,8 +262,8 @@ def _check_empty(out: Path, resume: bool, overwrite: bool) -> None:
 def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple:
     """Fixed validation batch ``(inputs, targets, tolerance)``."""
     rng, gen = np.random.default_rng((options.seed, 1)), torch.Generator().manual_seed(1)
-    return (*training_batch(images, 32, rng, gen, _clips(options)),
-            _tolerance(options, 32, gen))
+    inputs, targets = training_batch(images, 32, rng, gen, _looks(options))
+    return inputs, capture_targets(options, inputs, targets), _tolerance(options, 32, gen)
 
 
 def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
@@ -241,13 +278,24 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     if options.pairs < 2:
         raise HdrvoError("tone-net needs --batch-size >= 2: each batch holds noise pairs and "
                          "lighting pairs")
-    if options.feature_clip is not None and options.feature_noise_weight is None:
-        raise HdrvoError("--feature-clip needs --feature-noise-weight (a model with profiles)")
+    if options.feature_target not in FEATURE_TARGETS:
+        raise HdrvoError(f"feature target must be one of {', '.join(FEATURE_TARGETS)}, not "
+                         f"{options.feature_target!r}")
+    if ((_feature_look(options) or options.feature_target != "clean")
+            and options.feature_noise_weight is None):
+        given = ("--feature-clip" if options.feature_clip is not None else
+                 "--feature-tiles" if options.feature_tiles is not None else "--feature-target")
+        raise HdrvoError(f"{given} needs --feature-noise-weight (a model with profiles)")
+    if options.feature_tiles is not None and min(options.feature_tiles) < 1:
+        raise HdrvoError(f"--feature-tiles must be at least 1x1, not "
+                         f"{'x'.join(map(str, options.feature_tiles))}")
     if options.feature_shift_weight is not None and options.feature_noise_weight is None:
         raise HdrvoError("--feature-shift-weight needs --feature-noise-weight (a model with "
                          "profiles)")
-    if options.teacher is not None and options.feature_clip is not None:
-        raise HdrvoError("--teacher replaces the CLAHE target: --feature-clip does not apply")
+    if options.teacher is not None and (_feature_look(options)
+                                        or options.feature_target != "clean"):
+        raise HdrvoError("--teacher replaces the CLAHE target: --feature-clip, "
+                         "--feature-tiles and --feature-target do not apply")
     checkpoint = out / "checkpoint.pt"
     _check_empty(out, resume, overwrite)
     if resume and not checkpoint.is_file():
@@ -260,7 +308,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     teacher = None if options.teacher is None else load_teacher(options.teacher, profiles)
     val_inputs, val_targets, val_tolerance = _validation(val_images, options)
     val_targets = _teach(teacher, val_inputs, val_targets, val_tolerance)
-    clips = _clips(options)
+    looks = _looks(options)
     torch.manual_seed(options.seed)
     net = ToneNet(options.width, profiles=profiles, normalized=options.normalize_exposure,
                   padding=options.padding)
@@ -317,7 +365,8 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
         task = bar.add_task(f"tone-net seed {options.seed}", total=options.steps, completed=step)
         while step < options.steps:
             started = time.perf_counter()
-            inputs, targets = training_batch(train_images, options.pairs, rng, gen, clips)
+            inputs, targets = training_batch(train_images, options.pairs, rng, gen, looks)
+            targets = capture_targets(options, inputs, targets)
             tolerance = _tolerance(options, options.pairs, gen)
             targets = _teach(teacher, inputs, targets, tolerance)
             shift = random_shift(gen) if shift_on(options) else VALIDATION_SHIFT
