@@ -200,9 +200,12 @@ def capture_targets(options: ToneOptions, inputs: torch.Tensor,
     return torch.cat([torch.cat([targets, targets]), torch.from_numpy(own)[:, None]], 1)
 
 
-def _feature_look(options: ToneOptions) -> bool:
-    """Whether the target's CLAHE at tolerance 1 differs from :data:`TARGET_LOOK`."""
-    return options.feature_clip is not None or options.feature_tiles is not None
+def _feature_options(options: ToneOptions) -> list[str]:
+    """The options given that change the feature end's target (command-line names)."""
+    given = {"--feature-clip": options.feature_clip is not None,
+             "--feature-tiles": options.feature_tiles is not None,
+             "--feature-target": options.feature_target != "clean"}
+    return [name for name, on in given.items() if on]
 
 
 def _feature_end_look(options: ToneOptions) -> TargetLook:
@@ -214,7 +217,7 @@ def _feature_end_look(options: ToneOptions) -> TargetLook:
 def _looks(options: ToneOptions) -> tuple[TargetLook, ...]:
     """The CLAHE looks of the clean crop's targets: at tolerance 0, and at 1 where that one
     differs and is the clean crop's (``feature_target="clean"``)."""
-    if not _feature_look(options) or options.feature_target != "clean":
+    if options.feature_target != "clean" or not _feature_options(options):
         return (TARGET_LOOK,)
     return TARGET_LOOK, _feature_end_look(options)
 
@@ -281,19 +284,17 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     if options.feature_target not in FEATURE_TARGETS:
         raise HdrvoError(f"feature target must be one of {', '.join(FEATURE_TARGETS)}, not "
                          f"{options.feature_target!r}")
-    if ((_feature_look(options) or options.feature_target != "clean")
-            and options.feature_noise_weight is None):
-        given = ("--feature-clip" if options.feature_clip is not None else
-                 "--feature-tiles" if options.feature_tiles is not None else "--feature-target")
-        raise HdrvoError(f"{given} needs --feature-noise-weight (a model with profiles)")
+    feature_options = _feature_options(options)
+    if feature_options and options.feature_noise_weight is None:
+        raise HdrvoError(f"{feature_options[0]} needs --feature-noise-weight (a model with "
+                         "profiles)")
     if options.feature_tiles is not None and min(options.feature_tiles) < 1:
         raise HdrvoError(f"--feature-tiles must be at least 1x1, not "
                          f"{'x'.join(map(str, options.feature_tiles))}")
     if options.feature_shift_weight is not None and options.feature_noise_weight is None:
         raise HdrvoError("--feature-shift-weight needs --feature-noise-weight (a model with "
                          "profiles)")
-    if options.teacher is not None and (_feature_look(options)
-                                        or options.feature_target != "clean"):
+    if options.teacher is not None and feature_options:
         raise HdrvoError("--teacher replaces the CLAHE target: --feature-clip, "
                          "--feature-tiles and --feature-target do not apply")
     checkpoint = out / "checkpoint.pt"
