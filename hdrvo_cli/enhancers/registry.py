@@ -42,6 +42,7 @@ _FACTORIES: dict[str, str] = {
     "normalize": "enhancers.classical:Normalize",
     "ghe": "enhancers.classical:GlobalHE",
     "clahe": "enhancers.classical:Clahe",
+    "denoised-clahe": "enhancers.denoised_clahe:DenoisedClahe",
     "small-cnn": "nets.enhancer:network_enhancer",
     "small-lstm": "nets.enhancer:network_enhancer",
     "ft-cnn": "nets.enhancer:network_enhancer",

@@ -8,6 +8,9 @@ takes and returns an ``(H, W)`` float32 [0, 1] frame (OpenCV, reflected borders)
   variance is near the noise variance are flattened, windows with stronger structure
   (edges, corners, texture above the noise) pass nearly unchanged. For feature VO, which
   needs the corners and not the noise.
+- :func:`target_denoise` is the same filter with its regularization set so that a window
+  of pure noise keeps a target noise level: frames at or below it pass unchanged, noisier
+  ones are flattened the more, the noisier they are.
 """
 
 from __future__ import annotations
@@ -36,14 +39,29 @@ def _box(image: np.ndarray) -> np.ndarray:
     return cv2.boxFilter(image, -1, WINDOW, borderType=BORDER)
 
 
-def guided_denoise(image: np.ndarray, strength: float) -> np.ndarray:
-    """``image`` filtered by itself as guide over 3 x 3 windows, with regularization
-    ``(strength * frame_noise(image))**2``: per window ``a = var / (var + eps)`` keeps
-    structure (``a`` near 1) and flattens noise (``a`` near ``1 / (1 + strength**2)``),
-    ``b = (1 - a) * mean``; the output is ``mean(a) * image + mean(b)``."""
-    eps = (strength * frame_noise(image)) ** 2 + 1e-12
+def _self_guided(image: np.ndarray, eps: float) -> np.ndarray:
+    """``image`` filtered by itself as guide over :data:`WINDOW` windows with regularization
+    ``eps``: per window ``a = var / (var + eps)`` keeps structure (``a`` near 1) and
+    flattens noise, ``b = (1 - a) * mean``; the output is ``mean(a) * image + mean(b)``."""
     mean = _box(image)
     var = _box(image * image) - mean * mean
     a = var / (var + eps)
     b = mean - a * mean
     return _box(a) * image + _box(b)
+
+
+def guided_denoise(image: np.ndarray, strength: float) -> np.ndarray:
+    """``image`` self-guided-filtered with regularization ``(strength * frame_noise(image))**2``:
+    a window of pure noise keeps ``a = 1 / (1 + strength**2)`` of it."""
+    return _self_guided(image, (strength * frame_noise(image)) ** 2 + 1e-12)
+
+
+def target_denoise(image: np.ndarray, target: float) -> np.ndarray:
+    """``image`` self-guided-filtered so that a window of pure noise keeps ``target`` (a
+    noise standard deviation in [0, 1] units, > 0) of it: with the frame's noise ``s``
+    (:func:`frame_noise`), ``eps = s**2 * (s / target - 1)``, so ``a = target / s``. A frame
+    with ``s <= target`` is returned unchanged (the same array)."""
+    noise = frame_noise(image)
+    if noise <= target:
+        return image
+    return _self_guided(image, noise * noise * (noise / target - 1.0))
