@@ -13,7 +13,8 @@ from .gradstats import GainMeter
 from .imageconv import to_gray
 from .progress import progress_bar
 
-CLASSICAL = frozenset({"none", "normalize", "ghe", "clahe"})
+# the enhancers that are no networks (they take no device, precision or threads)
+CLASSICAL = frozenset({"none", "normalize", "ghe", "clahe", "denoised-clahe"})
 
 
 def enhancer_options(
@@ -26,7 +27,8 @@ def enhancer_options(
     threads: int | None = None,
 ) -> dict:
     """The options that apply to ``model``: CLAHE's clip limit and tiles for ``clahe``,
-    nothing for the other classical enhancers, device, precision and CPU threads for
+    nothing for the other classical enhancers (``denoised-clahe`` runs at its own
+    defaults), device, precision and CPU threads for
     networks."""
     if model == "clahe":
         return {"clip_limit": clip_limit, "tiles": tiles}

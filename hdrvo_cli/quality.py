@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from .degrade import DEGRADATIONS, degrade_image
+from .enhance import enhancer_options
 from .enhancers.registry import Enhancer, create_enhancer
 from .errors import HdrvoError
 from .frames import open_source
@@ -194,8 +195,7 @@ def quality_table(enhancers: Sequence[str], view_sets: Sequence[ViewSet],
     """
     results = []
     for name in enhancers:
-        options = {"device": device} if name not in CLASSICAL else {}
-        enhancer = create_enhancer(name, **options)
+        enhancer = create_enhancer(name, **enhancer_options(name, device=device))
         for view_set in view_sets:
             task = progress.add_task(f"{name} {view_set.name}", total=view_set.frames) \
                 if progress is not None else None

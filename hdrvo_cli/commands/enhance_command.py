@@ -20,7 +20,8 @@ from .params import device_option
     show_default=True,
     metavar="NAME|PATH",
     help="Enhancer: tone-net (hdrvo's network, best on the VO benchmark; tone-net-direct / "
-    "tone-net-feature: tuned for direct VO such as DSO / feature VO such as ORB-SLAM), none, "
+    "tone-net-feature: tuned for direct VO such as DSO / feature VO such as ORB-SLAM), "
+    "denoised-clahe (CLAHE on a frame denoised to one noise level, for feature VO), none, "
     "normalize, ghe, clahe, small-cnn, small-lstm, ft-cnn, ft-lstm, or a weights file "
     "(.pt, .npz).",
 )
