@@ -109,3 +109,42 @@ def test_inputs_are_not_modified(euroc_dir: Path) -> None:
 def test_rejects_color_frames(name: str) -> None:
     with pytest.raises(HdrvoError):
         create_enhancer(name)(np.zeros((4, 4, 3), dtype=np.float32))
+
+
+def test_denoised_clahe_is_opencv_clahe_on_a_frame_no_noisier_than_its_target(euroc_dir: Path
+                                                                              ) -> None:
+    from hdrvo_cli.enhancers.denoised_clahe import CLIP_LIMIT, TILES, DenoisedClahe
+    from hdrvo_cli.tone.denoise import frame_noise
+
+    enhancer = create_enhancer("denoised-clahe")
+    assert isinstance(enhancer, DenoisedClahe) and enhancer.recurrent is False
+    reference = cv2.createCLAHE(clipLimit=CLIP_LIMIT, tileGridSize=TILES)
+    for frame8 in _euroc_frames(euroc_dir, 2):
+        frame = _as_float(frame8)
+        assert frame_noise(frame) <= enhancer.noise_target  # EuRoC's frames are clean
+        out = enhancer(frame)
+        assert out.dtype == np.float32 and out.shape == frame.shape
+        np.testing.assert_array_equal(np.rint(out * 255).astype(np.uint8),
+                                      reference.apply(frame8))
+
+
+def test_denoised_clahe_denoises_a_noisy_frame_before_equalizing() -> None:
+    from hdrvo_cli.enhancers.denoised_clahe import DenoisedClahe
+    from hdrvo_cli.tone.denoise import target_denoise
+
+    rng = np.random.default_rng(0)
+    scene = np.kron(rng.choice([0.3, 0.45], size=(6, 8)), np.ones((20, 20)))
+    noisy = np.clip(scene + rng.normal(0, 0.03, scene.shape), 0, 1).astype(np.float32)
+    enhancer = DenoisedClahe()
+    expected = Clahe(enhancer.clip_limit, enhancer.tiles)(target_denoise(noisy, 3 / 255))
+    np.testing.assert_array_equal(enhancer(noisy), expected)
+    flat = (cv2.erode((scene == 0.45).astype(np.uint8), np.ones((7, 7), np.uint8)) > 0)
+    # against CLAHE on the noisy frame, the equalized noise inside the squares is lower
+    assert enhancer(noisy)[flat].std() < 0.6 * Clahe(2.0, (8, 6))(noisy)[flat].std()
+
+
+@pytest.mark.parametrize("options", [{"noise_target": 0}, {"noise_target": -0.01},
+                                     {"clip_limit": 0}, {"tiles": 0}])
+def test_denoised_clahe_rejects_bad_options(options: dict) -> None:
+    with pytest.raises(HdrvoError):
+        create_enhancer("denoised-clahe", **options)

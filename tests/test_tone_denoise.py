@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from hdrvo_cli.tone.denoise import frame_noise, gaussian_denoise, guided_denoise
+from hdrvo_cli.tone.denoise import frame_noise, gaussian_denoise, guided_denoise, target_denoise
 from hdrvo_cli.tone.enhancer import GUIDED, ToneEnhancer
 
 
@@ -73,6 +73,34 @@ def test_guided_denoise_flattens_noise_and_keeps_edges():
     # where the scene has edges, the guided output stays close to the input; the blur does not
     assert np.abs(guided - scene)[edges].mean() < 0.5 * np.abs(blurred - scene)[edges].mean()
     np.testing.assert_allclose(guided_denoise(scene, 1.0), scene, atol=1e-5)  # no noise: kept
+
+
+@pytest.mark.parametrize("target", [0.005, 0.01, 0.02])
+def test_target_denoise_matches_the_reference_filter(target):
+    _, noisy = _noisy_scene(0.03, seed=6)
+    noise = _immerkaer(noisy)
+    eps = noise ** 2 * (noise / target - 1)
+    np.testing.assert_allclose(target_denoise(noisy, target),
+                               _reference_guided(noisy, eps, 1), atol=2e-6)
+
+
+@pytest.mark.parametrize("sigma", [0.02, 0.04])
+def test_target_denoise_brings_flat_regions_down_to_the_target(sigma):
+    scene, noisy = _noisy_scene(sigma, seed=7)
+    target = 0.01
+    out = target_denoise(noisy, target)
+    inside = cv2.erode((scene == 0.5).astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    # a window of pure noise keeps target / sigma of its deviation from the window's mean
+    # (the means' own noise, about a quarter of sigma, stays): near the target
+    assert 0.6 * target < out[inside].std() < 1.6 * target < noisy[inside].std()
+    steps = np.abs(np.diff(scene, axis=1)) > 0  # the squares' vertical edges keep their height
+    assert np.abs(np.diff(out, axis=1))[steps].mean() > 0.8 * 0.3
+
+
+def test_target_denoise_passes_frames_at_or_below_the_target():
+    _, noisy = _noisy_scene(0.01, seed=8)
+    assert target_denoise(noisy, frame_noise(noisy) * 1.01) is noisy
+    assert target_denoise(noisy, frame_noise(noisy) * 0.5) is not noisy
 
 
 def test_the_feature_profile_prefilters_with_the_guided_filter():

@@ -58,9 +58,10 @@ def guided_denoise(image: np.ndarray, strength: float) -> np.ndarray:
 
 def target_denoise(image: np.ndarray, target: float) -> np.ndarray:
     """``image`` self-guided-filtered so that a window of pure noise keeps ``target`` (a
-    noise standard deviation in [0, 1] units, > 0) of it: with the frame's noise ``s``
-    (:func:`frame_noise`), ``eps = s**2 * (s / target - 1)``, so ``a = target / s``. A frame
-    with ``s <= target`` is returned unchanged (the same array)."""
+    noise standard deviation in [0, 1] units, > 0) of its deviation from the window's mean:
+    with the frame's noise ``s`` (:func:`frame_noise`), ``eps = s**2 * (s / target - 1)``,
+    so ``a = target / s`` (the window means' own noise, about ``s / 4``, stays). A frame with
+    ``s <= target`` is returned unchanged (the same array)."""
     noise = frame_noise(image)
     if noise <= target:
         return image
