@@ -4,7 +4,9 @@ a target level, so that local equalization raises the scene's contrast and not i
 Measured on the VO benchmark (docs/vo-benchmark.md): CLAHE alone gives ORB-SLAM3 its best
 maps on the real rows and loses it in the noisy synthetic rooms, where it turns the render
 noise into corners; a fixed-strength pre-filter keeps the rooms and loses the dark real rows,
-whose texture is near their noise. Filtering each frame down to one noise level does both.
+whose texture is near their noise. Filtering each frame down to one noise level keeps both
+on the benchmark; in held-out rooms it still loses ORB-SLAM3 after a light switch more
+often than tone-net-feature, which stays the recommendation for feature VO.
 """
 
 from __future__ import annotations
