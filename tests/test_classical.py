@@ -137,10 +137,11 @@ def test_denoised_clahe_denoises_a_noisy_frame_before_equalizing() -> None:
     noisy = np.clip(scene + rng.normal(0, 0.03, scene.shape), 0, 1).astype(np.float32)
     enhancer = DenoisedClahe()
     expected = Clahe(enhancer.clip_limit, enhancer.tiles)(target_denoise(noisy, 3 / 255))
-    np.testing.assert_array_equal(enhancer(noisy), expected)
+    out = enhancer(noisy)
+    np.testing.assert_array_equal(out, expected)
     flat = (cv2.erode((scene == 0.45).astype(np.uint8), np.ones((7, 7), np.uint8)) > 0)
     # against CLAHE on the noisy frame, the equalized noise inside the squares is lower
-    assert enhancer(noisy)[flat].std() < 0.6 * Clahe(2.0, (8, 6))(noisy)[flat].std()
+    assert out[flat].std() < 0.6 * Clahe(2.0, (8, 6))(noisy)[flat].std()
 
 
 @pytest.mark.parametrize("options", [{"noise_target": 0}, {"noise_target": -0.01},

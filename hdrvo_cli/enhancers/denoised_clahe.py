@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import HdrvoError
 from ..tone.denoise import target_denoise
-from .classical import Clahe
+from .classical import Clahe, _gray
 
 NOISE_TARGET = 3.0 / 255.0  # the noise (std, [0, 1] units) a frame keeps before CLAHE
 CLIP_LIMIT = 2.0
@@ -43,6 +43,4 @@ class DenoisedClahe(Clahe):
                 "tiles": f"{self.tiles[0]}x{self.tiles[1]}"}
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
-        if image.ndim != 2:
-            raise HdrvoError(f"enhancers take grayscale (H, W) frames, got shape {image.shape}")
-        return super().__call__(target_denoise(np.asarray(image, np.float32), self.noise_target))
+        return super().__call__(target_denoise(_gray(image), self.noise_target))
