@@ -21,7 +21,8 @@ from .params import device_option
     metavar="NAME|PATH",
     help="Enhancer: tone-net (hdrvo's network, best on the VO benchmark; tone-net-direct / "
     "tone-net-feature: tuned for direct VO such as DSO / feature VO such as ORB-SLAM), "
-    "denoised-clahe (CLAHE on a frame denoised to one noise level, for feature VO), none, "
+    "denoised-clahe (CLAHE on a frame denoised to one noise level, for feature VO), "
+    "hybrid-feature (denoised-clahe on low-noise frames, tone-net-feature on noisy ones), none, "
     "normalize, ghe, clahe, small-cnn, small-lstm, ft-cnn, ft-lstm, or a weights file "
     "(.pt, .npz).",
 )

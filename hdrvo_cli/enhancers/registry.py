@@ -49,6 +49,7 @@ _FACTORIES: dict[str, str] = {
     "ft-lstm": "nets.enhancer:network_enhancer",
     "tone-net": "tone.enhancer:tone_enhancer",
     **{name: "tone.enhancer:tone_enhancer" for name in VARIANTS},  # tone-net at a profile
+    "hybrid-feature": "enhancers.hybrid_feature:hybrid_feature",
 }
 # factory for a path to a weights file
 _PATH_FACTORY = "nets.enhancer:network_enhancer"
