@@ -32,9 +32,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from .enhancers.registry import available_enhancers
 from .errors import HdrvoError
 from .frames.atomic import atomic_path
 from .modelfiles import VARIANTS
+from .nets import NETWORK_NAMES
 from .nets.base import MULTIPLE, EnhancementNet
 from .nets.fuse import inference_copy
 from .nets.weights import load_network
@@ -281,6 +283,9 @@ def export_model(model: str | Path, out: str | Path, fmt: str | None = None, *,
         raise HdrvoError(f"{out} exists (use --overwrite to replace it)")
     if not out.parent.is_dir():
         raise HdrvoError(f"output folder does not exist: {out.parent}")
+    if str(model) in available_enhancers() and str(model) not in (*TONE_NAMES, *NETWORK_NAMES):
+        raise HdrvoError(f"'{model}' has no network to export; export takes "
+                         f"{', '.join((*TONE_NAMES, *NETWORK_NAMES))} or a weights file")
     if str(model) in TONE_NAMES or Path(model).suffix.lower() == ".npz":
         if fmt != "onnx":
             raise HdrvoError("tone-net exports as ONNX only (it runs without torch): "

@@ -138,6 +138,13 @@ def test_export_refuses_untrained_names(tmp_path, monkeypatch) -> None:
     assert not (tmp_path / "ft.onnx").exists()
 
 
+@pytest.mark.parametrize("name", ["clahe", "denoised-clahe", "hybrid-feature"])
+def test_export_refuses_enhancers_without_a_network(name: str, tmp_path) -> None:
+    with pytest.raises(HdrvoError, match=f"'{name}' has no network to export"):
+        export_model(name, tmp_path / "x.onnx")
+    assert not (tmp_path / "x.onnx").exists()
+
+
 def _tone_frames(count: int, height: int, width: int) -> list[np.ndarray]:
     """Dark, noisy frames of a moving ramp with texture: where tone-net's curves work hardest."""
     rng = np.random.default_rng(3)
