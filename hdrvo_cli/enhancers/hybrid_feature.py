@@ -6,7 +6,9 @@ better maps on steady, low-noise frames (the real slider rows, noise 1-4 gray le
 ``tone-net-feature`` keeps it tracking through a light switch in noisy rooms (noise 4-29
 levels), where CLAHE's local gain turns what noise is left into corners that do not hold.
 The blend's weight follows a running mean of the frame's noise, so the look does not flicker
-with the noise estimate and moves over a few frames when the light changes.
+with the noise estimate and moves over a few frames when the light changes. On the
+benchmark it meets ORB-SLAM3's tracking goal on every row; on the held-out rooms it is level
+with tone-net-feature, which stays the recommendation for feature VO.
 """
 
 from __future__ import annotations
