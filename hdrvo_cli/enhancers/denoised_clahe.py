@@ -42,5 +42,6 @@ class DenoisedClahe(Clahe):
         return {"noise_target": self.noise_target, "clip_limit": self.clip_limit,
                 "tiles": f"{self.tiles[0]}x{self.tiles[1]}"}
 
-    def __call__(self, image: np.ndarray) -> np.ndarray:
-        return super().__call__(target_denoise(_gray(image), self.noise_target))
+    def __call__(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
+        """``noise``: the frame's :func:`tone.denoise.frame_noise`, where the caller has it."""
+        return super().__call__(target_denoise(_gray(image), self.noise_target, noise))

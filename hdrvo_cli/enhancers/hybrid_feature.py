@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import HdrvoError
 from ..tone.denoise import frame_noise
-from ..tone.enhancer import ToneEnhancer, tone_enhancer
+from ..tone.enhancer import NETWORK_OPTIONS, ToneEnhancer, tone_enhancer
 from .classical import _gray
 from .denoised_clahe import DenoisedClahe
 from .registry import Enhancer
@@ -53,10 +53,9 @@ class HybridFeature(Enhancer):
                 **{f"tone_{k}": v for k, v in self.tone.settings().items()},
                 "noise_smoothing": NOISE_SMOOTHING}
 
-    def clahe_weight(self, image: np.ndarray) -> float:
-        """Advance the running noise level with ``image`` ``(H, W)`` float32 [0, 1] and
-        return the weight in [0, 1] of ``denoised-clahe``'s output for it."""
-        noise = frame_noise(image)
+    def clahe_weight(self, noise: float) -> float:
+        """Advance the running noise level with a frame's noise (:func:`tone.denoise.frame_noise`)
+        and return the weight in [0, 1] of ``denoised-clahe``'s output for that frame."""
         self._noise = noise if self._noise is None else (
             self._noise + NOISE_SMOOTHING * (noise - self._noise))
         target = self.clahe.noise_target
@@ -64,21 +63,22 @@ class HybridFeature(Enhancer):
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
         image = _gray(image)
-        weight = self.clahe_weight(image)
+        noise = frame_noise(image)  # once a frame, for the weight and both parts' pre-filters
+        weight = self.clahe_weight(noise)
         if weight >= 1.0:
-            self.tone.grid(image)  # keep the network's state current
-            return self.clahe(image)
-        toned = self.tone(image)
+            self.tone.grid(image, noise)  # keep the network's state current
+            return self.clahe(image, noise)
+        toned = self.tone(image, noise)
         if weight <= 0.0:
             return toned
-        return weight * self.clahe(image) + (1.0 - weight) * toned
+        return weight * self.clahe(image, noise) + (1.0 - weight) * toned
 
 
 def hybrid_feature(threads: int | None = None, **options) -> HybridFeature:
     """Registry factory: ``hybrid-feature`` over the shipped ``tone-net-feature``;
     ``threads`` as for :func:`tone.enhancer.tone_enhancer`; the torch networks' ``device``
     and ``precision`` are accepted and ignored, any other option is an error."""
-    unknown = sorted(set(options) - {"device", "precision"})
+    unknown = sorted(set(options) - set(NETWORK_OPTIONS))
     if unknown:
         raise HdrvoError(f"hybrid-feature has no option {', '.join(unknown)}")
     return HybridFeature(tone_enhancer("tone-net-feature", threads=threads))

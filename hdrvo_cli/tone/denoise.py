@@ -50,19 +50,24 @@ def _self_guided(image: np.ndarray, eps: float) -> np.ndarray:
     return _box(a) * image + _box(b)
 
 
-def guided_denoise(image: np.ndarray, strength: float) -> np.ndarray:
+def guided_denoise(image: np.ndarray, strength: float, noise: float | None = None
+                   ) -> np.ndarray:
     """``image`` self-guided-filtered with regularization ``(strength * frame_noise(image))**2``:
-    a window of pure noise keeps ``a = 1 / (1 + strength**2)`` of it."""
-    return _self_guided(image, (strength * frame_noise(image)) ** 2 + 1e-12)
+    a window of pure noise keeps ``a = 1 / (1 + strength**2)`` of it. ``noise``:
+    ``frame_noise(image)`` where the caller has it already."""
+    noise = frame_noise(image) if noise is None else noise
+    return _self_guided(image, (strength * noise) ** 2 + 1e-12)
 
 
-def target_denoise(image: np.ndarray, target: float) -> np.ndarray:
+def target_denoise(image: np.ndarray, target: float, noise: float | None = None
+                   ) -> np.ndarray:
     """``image`` self-guided-filtered so that a window of pure noise keeps ``target`` (a
     noise standard deviation in [0, 1] units, > 0) of its deviation from the window's mean:
     with the frame's noise ``s`` (:func:`frame_noise`), ``eps = s**2 * (s / target - 1)``,
     so ``a = target / s`` (the window means' own noise, about ``s / 4``, stays). A frame with
-    ``s <= target`` is returned unchanged (the same array)."""
-    noise = frame_noise(image)
+    ``s <= target`` is returned unchanged (the same array). ``noise``: ``frame_noise(image)``
+    where the caller has it already."""
+    noise = frame_noise(image) if noise is None else noise
     if noise <= target:
         return image
     return _self_guided(image, noise * noise * (noise / target - 1.0))

@@ -133,13 +133,14 @@ class ToneEnhancer(Enhancer):
     def settings(self) -> dict[str, float | str]:
         return {"profile": self.profile, **{name: getattr(self, name) for name in SETTINGS}}
 
-    def prefiltered(self, image: np.ndarray) -> np.ndarray:
+    def prefiltered(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
         """``image`` after the :attr:`denoise` and :attr:`guided` pre-filters (``image``
-        itself where both are 0)."""
+        itself where both are 0). ``noise``: ``image``'s :func:`denoise.frame_noise`, where
+        the caller has it (used where the guided filter sees ``image`` unblurred)."""
         if self.denoise:
-            image = gaussian_denoise(image, self.denoise)
+            image, noise = gaussian_denoise(image, self.denoise), None
         if self.guided:
-            image = guided_denoise(image, self.guided)
+            image = guided_denoise(image, self.guided, noise)
         return image
 
     def _advance(self, view: np.ndarray, gain: float) -> np.ndarray:
@@ -153,14 +154,16 @@ class ToneEnhancer(Enhancer):
         self._level = level
         return self._grid
 
-    def grid(self, image: np.ndarray) -> np.ndarray:
-        """Advance the state with ``image`` and return the grid applied to it."""
-        return self._advance(*self.view(self.prefiltered(image)))
+    def grid(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
+        """Advance the state with ``image`` and return the grid applied to it (``noise`` as
+        for :meth:`prefiltered`)."""
+        return self._advance(*self.view(self.prefiltered(image, noise)))
 
-    def __call__(self, image: np.ndarray) -> np.ndarray:
+    def __call__(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
+        """``noise`` as for :meth:`prefiltered`."""
         if image.ndim != 2:
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
-        image = self.prefiltered(image)
+        image = self.prefiltered(image, noise)
         view, gain = self.view(image)
         return self.finished(apply_curve(image, self._advance(view, gain), gain))
 
@@ -174,7 +177,7 @@ class ToneEnhancer(Enhancer):
 
 # what the registry passes every network; the torch networks' device and precision do not
 # apply to tone-net (NumPy and OpenCV) and are ignored
-_NETWORK_OPTIONS = ("device", "precision")
+NETWORK_OPTIONS = ("device", "precision")
 
 
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
@@ -185,7 +188,7 @@ def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
     :data:`SETTINGS` (see :class:`ToneEnhancer`), which override the profile's; the torch
     networks' ``device`` and ``precision`` are accepted and ignored. Any other option is an
     error."""
-    unknown = sorted(set(options) - set(SETTINGS) - set(_NETWORK_OPTIONS))
+    unknown = sorted(set(options) - set(SETTINGS) - set(NETWORK_OPTIONS))
     if unknown:
         raise HdrvoError(f"tone-net has no option {', '.join(unknown)}; it takes "
                          f"{', '.join(SETTINGS)}")
