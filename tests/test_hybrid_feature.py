@@ -52,15 +52,17 @@ def test_blends_between_by_a_running_noise_level() -> None:
     hybrid = create_enhancer("hybrid-feature")
     tone, clahe = create_enhancer("tone-net-feature"), DenoisedClahe()
     level = None
-    frames = _stream(1.0 / 255, 2) + _stream(4.5 / 255, 3)
+    # the last frame is clean while the running level still blends: CLAHE takes it unfiltered
+    frames = _stream(1.0 / 255, 2) + _stream(4.5 / 255, 6) + [_noisy(1.0 / 255, 9)]
     for frame in frames:
         noise = frame_noise(frame)
         level = noise if level is None else level + NOISE_SMOOTHING * (noise - level)
         weight = float(np.clip(2.0 - level / TARGET, 0.0, 1.0))
         expected = weight * clahe(frame) + (1 - weight) * tone(frame)
-        np.testing.assert_allclose(hybrid(frame), expected, atol=1e-6)
-    # the noise rose from 1 to 4.5 levels: the weight moves towards 0.5, a step at a time
-    assert 0.5 < weight < 1.0
+        np.testing.assert_array_equal(hybrid(frame), expected)  # shared filter: same output
+    # the noise rose from 1 to 4.5 levels: the weight moved towards 0.5, a step at a time,
+    # and the clean last frame has not brought it back to 1
+    assert 0.5 < weight < 1.0 and frame_noise(frames[-1]) < TARGET
 
 
 def test_reset_restarts_the_noise_level_and_the_network_state() -> None:

@@ -16,7 +16,7 @@ from ..imageconv import to_float, to_uint
 from .registry import Enhancer
 
 
-def _gray(image: np.ndarray) -> np.ndarray:
+def gray_frame(image: np.ndarray) -> np.ndarray:
     """Check for a ``(H, W)`` frame and return it as float32."""
     if image.ndim != 2:
         raise HdrvoError(f"enhancers take grayscale (H, W) frames, got shape {image.shape}")
@@ -29,7 +29,7 @@ class Passthrough(Enhancer):
     name = "none"
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
-        return _gray(image)
+        return gray_frame(image)
 
 
 class Normalize(Enhancer):
@@ -42,7 +42,7 @@ class Normalize(Enhancer):
     name = "normalize"
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
-        image = _gray(image)
+        image = gray_frame(image)
         low, high = float(image.min()), float(image.max())
         if high <= low:
             return image.copy()
@@ -55,7 +55,7 @@ class GlobalHE(Enhancer):
     name = "ghe"
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
-        return to_float(cv2.equalizeHist(to_uint(_gray(image), 8)))
+        return to_float(cv2.equalizeHist(to_uint(gray_frame(image), 8)))
 
 
 class Clahe(Enhancer):
@@ -79,4 +79,9 @@ class Clahe(Enhancer):
         self._clahe = cv2.createCLAHE(clipLimit=self.clip_limit, tileGridSize=self.tiles)
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
-        return to_float(self._clahe.apply(to_uint(_gray(image), 8)))
+        return self.equalized(image)
+
+    def equalized(self, image: np.ndarray) -> np.ndarray:
+        """The frame after CLAHE alone (what :meth:`__call__` returns; subclasses that
+        pre-filter first call it on the filtered frame)."""
+        return to_float(self._clahe.apply(to_uint(gray_frame(image), 8)))

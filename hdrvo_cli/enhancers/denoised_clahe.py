@@ -15,7 +15,7 @@ import numpy as np
 
 from ..errors import HdrvoError
 from ..tone.denoise import target_denoise
-from .classical import Clahe, _gray
+from .classical import Clahe, gray_frame
 
 NOISE_TARGET = 3.0 / 255.0  # the noise (std, [0, 1] units) a frame keeps before CLAHE
 CLIP_LIMIT = 2.0
@@ -44,4 +44,4 @@ class DenoisedClahe(Clahe):
 
     def __call__(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
         """``noise``: the frame's :func:`tone.denoise.frame_noise`, where the caller has it."""
-        return super().__call__(target_denoise(_gray(image), self.noise_target, noise))
+        return self.equalized(target_denoise(gray_frame(image), self.noise_target, noise))
