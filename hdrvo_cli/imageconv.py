@@ -42,7 +42,8 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 
 def to_uint(image: np.ndarray, bit_depth: int = 8) -> np.ndarray:
     """float32 in [0, 1] to uint8 (``bit_depth=8``) or uint16 (``bit_depth=16``): scaled,
-    rounded half to even, values outside [0, 1] clipped; same shape."""
+    rounded half to even, values outside [0, 1] clipped (a float32 NaN becomes the top level);
+    same shape."""
     if bit_depth not in (8, 16):
         raise HdrvoError(f"bit depth must be 8 or 16, not {bit_depth}")
     peak = 255.0 if bit_depth == 8 else 65535.0

@@ -19,8 +19,9 @@ from .params import device_option
     default="tone-net",
     show_default=True,
     metavar="NAME|PATH",
-    help="Enhancer: tone-net (hdrvo's network, best on the VO benchmark; tone-net-direct / "
-    "tone-net-feature: tuned for direct VO such as DSO / feature VO such as ORB-SLAM), "
+    help="Enhancer: tone-net (hdrvo's network, between its two profiles; pick tone-net-direct "
+    "for direct VO such as DSO and tone-net-feature for feature VO such as ORB-SLAM: on rooms "
+    "not seen in tuning each beats the default with its VO), "
     "denoised-clahe (CLAHE on a frame denoised to one noise level, for feature VO), "
     "hybrid-feature (denoised-clahe on low-noise frames, tone-net-feature on noisy ones), none, "
     "normalize, ghe, clahe, small-cnn, small-lstm, ft-cnn, ft-lstm, or a weights file "
