@@ -8,7 +8,8 @@ levels), where CLAHE's local gain turns what noise is left into corners that do 
 The blend's weight follows a running mean of the frame's noise, so the look does not flicker
 with the noise estimate and moves over a few frames when the light changes. On the
 benchmark it meets ORB-SLAM3's tracking goal on every row; on the held-out rooms it is level
-with tone-net-feature, which stays the recommendation for feature VO.
+with tone-net-feature (seeds 1 and 2) or one tracking row behind (seed 3), and
+tone-net-feature stays the recommendation for feature VO.
 """
 
 from __future__ import annotations
@@ -92,6 +93,7 @@ class HybridFeature(Enhancer):
             return image, self_guided(image, [tone_eps])[0]
         for_clahe, for_tone = self_guided(image, [eps, tone_eps])
         return for_clahe, for_tone
+
 
 def hybrid_feature(threads: int | None = None, **options) -> HybridFeature:
     """Registry factory: ``hybrid-feature`` over the shipped ``tone-net-feature``;
