@@ -47,11 +47,11 @@ def to_uint(image: np.ndarray, bit_depth: int = 8) -> np.ndarray:
     if bit_depth not in (8, 16):
         raise HdrvoError(f"bit depth must be 8 or 16, not {bit_depth}")
     peak = 255.0 if bit_depth == 8 else 65535.0
-    depth = cv2.CV_8U if bit_depth == 8 else cv2.CV_16U
     if (image.dtype == np.float32 and image.size and image.flags.c_contiguous
             and (image.ndim == 2 or (image.ndim == 3 and 2 <= image.shape[2] <= 4))):
         # one pass (half the time of NumPy's four): OpenCV scales, rounds half to even and
         # saturates, as np.rint and np.clip do
+        depth = cv2.CV_8U if bit_depth == 8 else cv2.CV_16U
         return cv2.multiply(image, (peak,) * 4, dtype=depth)
     dtype = np.uint8 if bit_depth == 8 else np.uint16
     return np.rint(np.clip(image, 0.0, 1.0) * peak).astype(dtype)

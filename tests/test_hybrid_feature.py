@@ -59,7 +59,7 @@ def test_blends_between_by_a_running_noise_level() -> None:
         level = noise if level is None else level + NOISE_SMOOTHING * (noise - level)
         weight = float(np.clip(2.0 - level / TARGET, 0.0, 1.0))
         expected = weight * clahe(frame) + (1 - weight) * tone(frame)
-        np.testing.assert_array_equal(hybrid(frame), expected)  # shared filter: same output
+        np.testing.assert_array_equal(hybrid(frame), expected)
     # the noise rose from 1 to 4.5 levels: the weight moved towards 0.5, a step at a time,
     # and the clean last frame has not brought it back to 1
     assert 0.5 < weight < 1.0 and frame_noise(frames[-1]) < TARGET

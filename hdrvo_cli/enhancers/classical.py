@@ -79,9 +79,4 @@ class Clahe(Enhancer):
         self._clahe = cv2.createCLAHE(clipLimit=self.clip_limit, tileGridSize=self.tiles)
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
-        return self.equalized(image)
-
-    def equalized(self, image: np.ndarray) -> np.ndarray:
-        """The frame after CLAHE alone (what :meth:`__call__` returns; subclasses that
-        pre-filter first call it on the filtered frame)."""
         return to_float(self._clahe.apply(to_uint(gray_frame(image), 8)))

@@ -44,4 +44,4 @@ class DenoisedClahe(Clahe):
 
     def __call__(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
         """``noise``: the frame's :func:`tone.denoise.frame_noise`, where the caller has it."""
-        return self.equalized(target_denoise(gray_frame(image), self.noise_target, noise))
+        return super().__call__(target_denoise(gray_frame(image), self.noise_target, noise))

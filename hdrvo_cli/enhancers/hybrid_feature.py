@@ -17,13 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import HdrvoError
-from ..tone.denoise import (
-    frame_noise,
-    guided_regularization,
-    self_guided,
-    target_denoise,
-    target_regularization,
-)
+from ..tone.denoise import frame_noise
 from ..tone.enhancer import NETWORK_OPTIONS, ToneEnhancer, tone_enhancer
 from .classical import gray_frame
 from .denoised_clahe import DenoisedClahe
@@ -75,24 +69,10 @@ class HybridFeature(Enhancer):
         if weight >= 1.0:
             self.tone.grid(image, noise)  # keep the network's state current
             return self.clahe(image, noise)
+        toned = self.tone(image, noise)
         if weight <= 0.0:
-            return self.tone(image, noise)
-        for_clahe, for_tone = self._prefiltered(image, noise)
-        toned = self.tone.toned(for_tone)
-        return weight * self.clahe.equalized(for_clahe) + (1.0 - weight) * toned
-
-    def _prefiltered(self, image: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
-        """Both parts' pre-filtered frames, as their own pre-filters make them; where both
-        are the guided filter on ``image``, its window moments are computed once."""
-        if self.tone.denoise or not self.tone.guided:
-            return (target_denoise(image, self.clahe.noise_target, noise),
-                    self.tone.prefiltered(image, noise))
-        eps = target_regularization(noise, self.clahe.noise_target)
-        tone_eps = guided_regularization(noise, self.tone.guided)
-        if eps is None:  # no noisier than the target: CLAHE takes the frame as it is
-            return image, self_guided(image, [tone_eps])[0]
-        for_clahe, for_tone = self_guided(image, [eps, tone_eps])
-        return for_clahe, for_tone
+            return toned
+        return weight * self.clahe(image, noise) + (1.0 - weight) * toned
 
 
 def hybrid_feature(threads: int | None = None, **options) -> HybridFeature:

@@ -15,8 +15,6 @@ takes and returns an ``(H, W)`` float32 [0, 1] frame (OpenCV, reflected borders)
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import cv2
 import numpy as np
 
@@ -41,32 +39,15 @@ def _box(image: np.ndarray) -> np.ndarray:
     return cv2.boxFilter(image, -1, WINDOW, borderType=BORDER)
 
 
-def self_guided(image: np.ndarray, regularizations: Sequence[float]) -> list[np.ndarray]:
-    """``image`` filtered by itself as guide over :data:`WINDOW` windows, once per
-    regularization ``eps`` (the window means and variances computed once for all): per
-    window ``a = var / (var + eps)`` keeps structure (``a`` near 1) and flattens noise,
-    ``b = (1 - a) * mean``; each output is ``mean(a) * image + mean(b)``."""
+def _self_guided(image: np.ndarray, eps: float) -> np.ndarray:
+    """``image`` filtered by itself as guide over :data:`WINDOW` windows with regularization
+    ``eps``: per window ``a = var / (var + eps)`` keeps structure (``a`` near 1) and
+    flattens noise, ``b = (1 - a) * mean``; the output is ``mean(a) * image + mean(b)``."""
     mean = _box(image)
     var = _box(image * image) - mean * mean
-    outputs = []
-    for eps in regularizations:
-        a = var / (var + eps)
-        b = mean - a * mean
-        outputs.append(_box(a) * image + _box(b))
-    return outputs
-
-
-def guided_regularization(noise: float, strength: float) -> float:
-    """:func:`guided_denoise`'s ``eps`` for a frame of noise ``noise``: ``(strength *
-    noise)**2``, so that a window of pure noise keeps ``a = 1 / (1 + strength**2)``."""
-    return (strength * noise) ** 2 + 1e-12
-
-
-def target_regularization(noise: float, target: float) -> float | None:
-    """:func:`target_denoise`'s ``eps`` for a frame of noise ``noise``: ``noise**2 *
-    (noise / target - 1)``, so ``a = target / noise``; None where ``noise <= target`` (the
-    frame is not filtered)."""
-    return None if noise <= target else noise * noise * (noise / target - 1.0)
+    a = var / (var + eps)
+    b = mean - a * mean
+    return _box(a) * image + _box(b)
 
 
 def guided_denoise(image: np.ndarray, strength: float, noise: float | None = None
@@ -75,7 +56,7 @@ def guided_denoise(image: np.ndarray, strength: float, noise: float | None = Non
     a window of pure noise keeps ``a = 1 / (1 + strength**2)`` of it. ``noise``:
     ``frame_noise(image)`` where the caller has it already."""
     noise = frame_noise(image) if noise is None else noise
-    return self_guided(image, [guided_regularization(noise, strength)])[0]
+    return _self_guided(image, (strength * noise) ** 2 + 1e-12)
 
 
 def target_denoise(image: np.ndarray, target: float, noise: float | None = None
@@ -87,5 +68,6 @@ def target_denoise(image: np.ndarray, target: float, noise: float | None = None
     ``s <= target`` is returned unchanged (the same array). ``noise``: ``frame_noise(image)``
     where the caller has it already."""
     noise = frame_noise(image) if noise is None else noise
-    eps = target_regularization(noise, target)
-    return image if eps is None else self_guided(image, [eps])[0]
+    if noise <= target:
+        return image
+    return _self_guided(image, noise * noise * (noise / target - 1.0))

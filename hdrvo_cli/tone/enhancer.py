@@ -163,13 +163,9 @@ class ToneEnhancer(Enhancer):
         """``noise`` as for :meth:`prefiltered`."""
         if image.ndim != 2:
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
-        return self.toned(self.prefiltered(image, noise))
-
-    def toned(self, prefiltered: np.ndarray) -> np.ndarray:
-        """:meth:`__call__` on a frame already through :meth:`prefiltered` (advances the
-        state)."""
-        view, gain = self.view(prefiltered)
-        return self.finished(apply_curve(prefiltered, self._advance(view, gain), gain))
+        image = self.prefiltered(image, noise)
+        view, gain = self.view(image)
+        return self.finished(apply_curve(image, self._advance(view, gain), gain))
 
     def finished(self, curved: np.ndarray) -> np.ndarray:
         """The curved frame ``(H, W)`` float32 [0, 1] after the profile's output maps: the
