@@ -68,6 +68,15 @@ def rows(spec_file: Path) -> list[tuple[Path, list[str], set[str]]]:
     return found
 
 
+def check_earlier_run(out: Path, systems: list[str], flag: str) -> None:
+    """For ``--resume`` / ``--update`` (``flag``): raise :class:`HdrvoError` unless ``out``
+    holds a finished row group of one of ``systems``, so that a mistyped OUT does not start a
+    whole benchmark."""
+    if not any(next((out / system).glob("group_*/results.json"), None) for system in systems):
+        raise HdrvoError(f"{flag}: {out} holds no earlier run of {', '.join(systems)} "
+                         f"(no {out}/<vo>/group_N/results.json); leave {flag} out to start one")
+
+
 def _share_cache(out: Path, folder: Path) -> Path:
     """``folder`` with ``enhanced/`` and ``inputs/`` linked to ``OUT/cache`` (one cache of
     degraded and enhanced frames for every VO system)."""
@@ -394,6 +403,9 @@ def main() -> None:
     log_to_stderr()
     started = time.monotonic()
     try:
+        for flag, given in (("--resume", args.resume), ("--update", args.update)):
+            if given:
+                check_earlier_run(args.out, args.vo, flag)
         groups = rows(args.sequences)
         if not groups:
             raise HdrvoError(f"no sequence of {args.sequences} is present")

@@ -93,3 +93,17 @@ def test_judge_resamples_the_runs_to_show_unsettled_rows(bench):
     assert 70 <= share <= 78
     assert ate.startswith("Rows whose ATE is won in only some resamples: DSO doubtful ")
     assert bench.judge(results, "tone-net") == lines[:-3]  # resampling only adds lines
+
+
+def test_resume_and_update_need_an_earlier_run(bench, tmp_path):
+    """A mistyped OUT with --resume or --update is an error, not a whole new benchmark."""
+    from hdrvo_cli.errors import HdrvoError
+
+    with pytest.raises(HdrvoError, match="holds no earlier run of dso, orbslam3"):
+        bench.check_earlier_run(tmp_path / "typo", ["dso", "orbslam3"], "--resume")
+    unfinished = tmp_path / "out" / "orbslam3" / "group_0"
+    unfinished.mkdir(parents=True)
+    with pytest.raises(HdrvoError, match="--update"):
+        bench.check_earlier_run(tmp_path / "out", ["orbslam3"], "--update")
+    (unfinished / "results.json").write_text("{}")
+    bench.check_earlier_run(tmp_path / "out", ["dso", "orbslam3"], "--resume")
