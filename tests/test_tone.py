@@ -28,6 +28,7 @@ from hdrvo_cli.tone.enhancer import (
     DEFAULT_PROFILE,
     DENOISE,
     PROFILES,
+    SMOOTHING,
     ToneEnhancer,
     tone_enhancer,
 )
@@ -395,6 +396,24 @@ def test_a_brightness_change_raises_the_new_frames_share():
     enhancer.grid(a)
     np.testing.assert_allclose(enhancer.grid(b), fresh_a + share * (fresh_b - fresh_a),
                                atol=1e-5)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_each_profile_keeps_its_own_running_grid(profile):
+    """The new frame's share in the running grid is the profile's (the feature profile's
+    grid is the slowest); a given smoothing overrides it."""
+    assert SMOOTHING["feature"] < SMOOTHING["direct"] == SMOOTHING["balanced"]
+    net = _random_net(3, profiles=True)
+    a, b = np.full((96, 128), 0.5, np.float32), np.full((96, 128), 0.53, np.float32)
+    for smoothing, share in ((None, SMOOTHING[profile]), (0.9, 0.9)):
+        enhancer = ToneEnhancer(net.arrays(), profile=profile, smoothing=smoothing)
+        assert enhancer.smoothing == share and enhancer.settings()["smoothing"] == share
+        fresh_a, fresh_b = (enhancer._forward(enhancer.view(enhancer.prefiltered(f))[0])
+                            for f in (a, b))
+        assert np.abs(fresh_b - fresh_a).max() > 5e-4  # the two frames' curves differ
+        enhancer.grid(a)
+        np.testing.assert_allclose(enhancer.grid(b), fresh_a + share * (fresh_b - fresh_a),
+                                   atol=1e-5)
 
 
 def test_the_direct_profile_denoises_first():

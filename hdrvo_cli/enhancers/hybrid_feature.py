@@ -24,12 +24,14 @@ from .denoised_clahe import DenoisedClahe
 from .registry import Enhancer
 
 NOISE_SMOOTHING = 0.25  # share of a new frame's noise in the running noise level
+HYBRID_SMOOTHING = 0.5  # the tone part's running grid, as measured (the profile's is slower)
 
 
 class HybridFeature(Enhancer):
     """``(H, W)`` float32 [0, 1] -> ``(H, W)`` float32 [0, 1]:
     ``w * clahe(frame) + (1 - w) * tone(frame)`` with ``clahe`` a :class:`DenoisedClahe`
-    and ``tone`` a :class:`ToneEnhancer` (the feature profile as shipped). ``w`` is 1 at a
+    and ``tone`` a :class:`ToneEnhancer` (the feature profile at smoothing 0.5, the
+    grid ``hybrid-feature`` was measured with). ``w`` is 1 at a
     running noise level (a standard deviation in [0, 1] units; an exponential moving average
     of :func:`tone.denoise.frame_noise`, weight ``NOISE_SMOOTHING`` for the new frame) up to
     ``clahe.noise_target`` (where ``denoised-clahe`` filters nothing), 0 from twice that,
@@ -82,4 +84,5 @@ def hybrid_feature(threads: int | None = None, **options) -> HybridFeature:
     unknown = sorted(set(options) - set(NETWORK_OPTIONS))
     if unknown:
         raise HdrvoError(f"hybrid-feature has no option {', '.join(unknown)}")
-    return HybridFeature(tone_enhancer("tone-net-feature", threads=threads))
+    return HybridFeature(tone_enhancer("tone-net-feature", threads=threads,
+                                       smoothing=HYBRID_SMOOTHING))

@@ -19,7 +19,9 @@ from .stretch import contrast_stretch, flat_gain
 from .weights import exposure_normalized, load_members, paddings
 
 NAME = "tone-net"
-SMOOTHING = 0.5  # share of a new frame's coefficients in the running grid
+# share of a new frame's coefficients in the running grid, per profile: ORB-SLAM3 tracked
+# more of every held-out set with the feature profile's slower grid (docs/vo-benchmark.md)
+SMOOTHING = {"direct": 0.5, "balanced": 0.5, "feature": 0.2}
 # a change of the log of the view's mean brightness from one frame to the next at which
 # the running grid takes the new frame's coefficients whole: a light switched, not noise
 LIGHT_CHANGE = 0.4
@@ -47,7 +49,8 @@ class ToneEnhancer(Enhancer):
     """``__call__(image)``: ``(H, W)`` float32 [0, 1] -> ``(H, W)`` float32 in [0, 1].
 
     The recurrent state is the coefficient grid, an exponential moving average of each
-    frame's prediction (``smoothing`` = weight of the new one; 1 = no memory). It is a
+    frame's prediction (``smoothing`` = weight of the new one; 1 = no memory; default: the
+    profile's, :data:`SMOOTHING`). It is a
     convex combination of fresh predictions, so it cannot drift away from them; it restarts
     on :meth:`reset` (the caller resets on a resolution change and ``--reset-every``). Where
     the log of the frame's mean brightness jumps (a light switched), the new prediction's weight
@@ -74,12 +77,10 @@ class ToneEnhancer(Enhancer):
 
     def __init__(self, members: dict[str, np.ndarray] | Sequence[dict[str, np.ndarray]],
                  card: dict | None = None,
-                 smoothing: float = SMOOTHING, profile: str | None = None,
+                 smoothing: float | None = None, profile: str | None = None,
                  denoise: float | None = None, guided: float | None = None,
                  stretch: float | None = None, min_gradient: float | None = None,
                  light_change: float = LIGHT_CHANGE) -> None:
-        if not 0.0 < smoothing <= 1.0:
-            raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {smoothing}")
         if profile is not None and profile not in PROFILES:
             raise HdrvoError(f"unknown tone-net profile '{profile}'; choose one of "
                              f"{', '.join(PROFILES)}")
@@ -98,7 +99,10 @@ class ToneEnhancer(Enhancer):
         self.profile = profile or DEFAULT_PROFILE
         if self.profile != DEFAULT_PROFILE:  # as the registry names it, for reports and logs
             self.name = f"{NAME}-{self.profile}"
-        self.card, self.smoothing = card or {}, smoothing
+        self.card = card or {}
+        self.smoothing = SMOOTHING[self.profile] if smoothing is None else smoothing
+        if not 0.0 < self.smoothing <= 1.0:
+            raise HdrvoError(f"tone-net smoothing must be in (0, 1], got {self.smoothing}")
         self.denoise = DENOISE[self.profile] if denoise is None else denoise
         self.guided = GUIDED[self.profile] if guided is None else guided
         self.stretch = STRETCH[self.profile] if stretch is None else stretch
