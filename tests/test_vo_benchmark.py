@@ -5,6 +5,8 @@ from __future__ import annotations
 import pytest
 from benchmark_scripts import load_benchmark
 
+from hdrvo_cli.errors import HdrvoError
+
 
 @pytest.fixture(scope="module")
 def bench():
@@ -97,8 +99,6 @@ def test_judge_resamples_the_runs_to_show_unsettled_rows(bench):
 
 def test_resume_and_update_need_an_earlier_run(bench, tmp_path):
     """A mistyped OUT with --resume or --update is an error, not a whole new benchmark."""
-    from hdrvo_cli.errors import HdrvoError
-
     with pytest.raises(HdrvoError, match="holds no earlier run of dso, orbslam3"):
         bench.check_earlier_run(tmp_path / "typo", ["dso", "orbslam3"], "--resume")
     unfinished = tmp_path / "out" / "orbslam3" / "group_0"
