@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from hdrvo_cli.enhancers.denoised_clahe import DenoisedClahe
-from hdrvo_cli.enhancers.hybrid_feature import HYBRID_SMOOTHING, NOISE_SMOOTHING, HybridFeature
+from hdrvo_cli.enhancers.hybrid_feature import NOISE_SMOOTHING, HybridFeature
 from hdrvo_cli.enhancers.registry import create_enhancer
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.tone.denoise import frame_noise
+from hdrvo_cli.tone.enhancer import SMOOTHING
 
 TARGET = 3.0 / 255.0
 
@@ -38,14 +39,13 @@ def test_is_denoised_clahe_on_frames_no_noisier_than_its_target() -> None:
         assert frame_noise(frame) < TARGET
         np.testing.assert_array_equal(hybrid(frame), clahe(frame))
     assert hybrid.tone._grid is not None  # the network's state advanced all the same
-    # its tone part keeps the grid it was measured with, not the feature profile's slower one
-    assert hybrid.tone.profile == "feature" and hybrid.tone.smoothing == HYBRID_SMOOTHING
-    assert create_enhancer("tone-net-feature").smoothing != HYBRID_SMOOTHING
+    # its tone part is the feature profile as shipped, the profile's own running grid included
+    assert hybrid.tone.profile == "feature" and hybrid.tone.smoothing == SMOOTHING["feature"]
 
 
 def test_is_tone_net_feature_on_frames_twice_as_noisy_as_the_target() -> None:
     hybrid = create_enhancer("hybrid-feature")
-    tone = create_enhancer("tone-net-feature", smoothing=HYBRID_SMOOTHING)
+    tone = create_enhancer("tone-net-feature")
     for frame in _stream(12.0 / 255):
         assert frame_noise(frame) > 2 * TARGET
         np.testing.assert_allclose(hybrid(frame), tone(frame), atol=1e-6)
@@ -53,7 +53,7 @@ def test_is_tone_net_feature_on_frames_twice_as_noisy_as_the_target() -> None:
 
 def test_blends_between_by_a_running_noise_level() -> None:
     hybrid = create_enhancer("hybrid-feature")
-    tone = create_enhancer("tone-net-feature", smoothing=HYBRID_SMOOTHING)
+    tone = create_enhancer("tone-net-feature")
     clahe = DenoisedClahe()
     level = None
     # the last frame is clean while the running level still blends: CLAHE takes it unfiltered

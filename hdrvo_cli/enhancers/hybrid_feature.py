@@ -6,10 +6,11 @@ better maps on steady, low-noise frames (the real slider rows, noise 1-4 gray le
 ``tone-net-feature`` keeps it tracking through a light switch in noisy rooms (noise 4-29
 levels), where CLAHE's local gain turns what noise is left into corners that do not hold.
 The blend's weight follows a running mean of the frame's noise, so the look does not flicker
-with the noise estimate and moves over a few frames when the light changes. On the
-benchmark it meets ORB-SLAM3's tracking goal on every row; on the held-out rooms it is level
-with tone-net-feature (seeds 1 and 2) or one tracking row behind (seed 3), and
-tone-net-feature stays the recommendation for feature VO.
+with the noise estimate and moves over a few frames when the light changes. With the
+feature profile's slower grid (2026-12-23) it meets ORB-SLAM3's tracking goal on 8 of the
+benchmark's 9 rows and its ATE goal on 3 of 7 (tone-net-feature: 6 and 2), and ties or
+leads tone-net-feature's rows on held-out seeds 4 and 5, but tracks less of seed 5 over
+every run; by the rule set before those runs tone-net-feature stays the recommendation.
 """
 
 from __future__ import annotations
@@ -24,14 +25,12 @@ from .denoised_clahe import DenoisedClahe
 from .registry import Enhancer
 
 NOISE_SMOOTHING = 0.25  # share of a new frame's noise in the running noise level
-HYBRID_SMOOTHING = 0.5  # the tone part's running grid, as measured (the profile's is slower)
 
 
 class HybridFeature(Enhancer):
     """``(H, W)`` float32 [0, 1] -> ``(H, W)`` float32 [0, 1]:
     ``w * clahe(frame) + (1 - w) * tone(frame)`` with ``clahe`` a :class:`DenoisedClahe`
-    and ``tone`` a :class:`ToneEnhancer` (the feature profile at smoothing 0.5, the
-    grid ``hybrid-feature`` was measured with). ``w`` is 1 at a
+    and ``tone`` a :class:`ToneEnhancer` (the feature profile as shipped). ``w`` is 1 at a
     running noise level (a standard deviation in [0, 1] units; an exponential moving average
     of :func:`tone.denoise.frame_noise`, weight ``NOISE_SMOOTHING`` for the new frame) up to
     ``clahe.noise_target`` (where ``denoised-clahe`` filters nothing), 0 from twice that,
@@ -84,5 +83,4 @@ def hybrid_feature(threads: int | None = None, **options) -> HybridFeature:
     unknown = sorted(set(options) - set(NETWORK_OPTIONS))
     if unknown:
         raise HdrvoError(f"hybrid-feature has no option {', '.join(unknown)}")
-    return HybridFeature(tone_enhancer("tone-net-feature", threads=threads,
-                                       smoothing=HYBRID_SMOOTHING))
+    return HybridFeature(tone_enhancer("tone-net-feature", threads=threads))
