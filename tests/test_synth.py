@@ -208,3 +208,39 @@ def cv2_shape(path):
     import cv2
 
     return cv2.imread(str(path), cv2.IMREAD_UNCHANGED).shape
+
+
+def test_clean_illumination_sets_are_noise_free_settled_captures_of_the_same_rooms(tmp_path):
+    _mitsuba()
+    args = ["--scenes", "1", "--poses", "2", "--setups", "2", "--size", "64x48", "--spp", "2",
+            "--seed", "4"]
+    runner = CliRunner()
+    for name, extra in (("noisy", []), ("clean", ["--clean"])):
+        result = runner.invoke(main, ["synth", "sets", str(tmp_path / name), *args, *extra])
+        assert result.exit_code == 0, result.output
+    noisy, clean = (json.loads((tmp_path / name / "train_00000" / "synth.json").read_text())
+                    for name in ("noisy", "clean"))
+    assert clean["clean"] and not noisy["clean"]
+    assert clean["spec"] == noisy["spec"] and clean["poses"] == noisy["poses"]
+    assert all(s["exposure"]["mode"] == "settled" for s in clean["setups"])
+    assert [s["weights"] for s in clean["setups"]] == [s["weights"] for s in noisy["setups"]]
+
+
+def test_settled_exposure_meters_each_frame_and_clean_capture_has_no_noise():
+    from hdrvo_cli.synth.camera import random_camera
+    from hdrvo_cli.synth.sets import _expose_sequence
+
+    rng = np.random.default_rng(3)
+    scene = rng.uniform(0.2, 1.0, (48, 64)).astype(np.float32)
+    radiances = [scene, 8.0 * scene]  # the light comes up 3 stops between the two frames
+    setup = {"exposure": {"mode": "settled", "target": 0.45}}
+    camera = random_camera(np.random.default_rng(5))
+    frames, cameras = _expose_sequence(radiances, setup, camera, None)
+    # noise-free and exposed for itself: the brighter frame comes out as the first one did
+    assert np.abs(frames[1] - frames[0]).max() <= 2.0 / 255
+    assert cameras[1]["exposure_time"] * cameras[1]["gain"] == pytest.approx(
+        cameras[0]["exposure_time"] * cameras[0]["gain"] / 8.0, rel=0.02)
+    again, _ = _expose_sequence(radiances, setup, camera, None)
+    assert all(np.array_equal(a, b) for a, b in zip(frames, again, strict=True))
+    noisy, _ = _expose_sequence(radiances, setup, camera, np.random.default_rng(0))
+    assert not np.array_equal(noisy[0], frames[0])

@@ -53,9 +53,12 @@ def command() -> None:
               help="Lighting setups (+ cameras) per scene, one subfolder each.")
 @click.option("--split", type=click.Choice(["train", "test"]), default="train",
               show_default=True, help="Scene/texture pool; test is held out from training.")
+@click.option("--clean", is_flag=True,
+              help="Settled auto-exposure and no sensor noise in every setup: well-exposed "
+              "frames to train tone-net on (hdrvo train DATA -m tone-net).")
 @_render_options(size="376x240", spp=16, variant="llvm_ad_rgb")
 def sets(out: str, scenes: int, first: int, poses: int, setups: int, size: tuple[int, int],
-         spp: int, fov: float, split: str, variant: str, seed: int, resume: bool,
+         spp: int, fov: float, split: str, clean: bool, variant: str, seed: int, resume: bool,
          overwrite: bool) -> None:
     """Illumination sets in OUT: per scene, one subfolder per lighting setup (for augment)."""
     from ..synth.sets import render_illumination_sets
@@ -64,7 +67,7 @@ def sets(out: str, scenes: int, first: int, poses: int, setups: int, size: tuple
     summary = render_illumination_sets(
         out, scenes=scenes, first=first, poses=poses, setups=setups, width=size[0],
         height=size[1], spp=spp, fov=fov, seed=seed, split=split, variant=variant,
-        overwrite=overwrite, resume=resume)
+        clean=clean, overwrite=overwrite, resume=resume)
     click.echo(json.dumps(summary))
 
 

@@ -8,6 +8,8 @@ Output (the generic layout ``hdrvo augment`` reads), per scene::
 
 Each setup is a weighted sum of the per-light layers plus its own camera (response, noise,
 vignetting) with either auto-exposure (with lag) or a fixed, deliberately wrong exposure.
+``clean`` sets instead give every setup a settled auto-exposure and the sensor's noise-free
+expectation: well-exposed frames for tone-net, whose training captures them anew.
 ``synth.json`` is written last, so a scene with it is complete (``resume`` skips it).
 """
 
@@ -54,7 +56,8 @@ def random_setup(rng: np.random.Generator, lights: list[str]) -> dict:
 
 
 def _expose_sequence(radiances, setup: dict, camera: Camera, rng) -> tuple[list, list]:
-    """Frames and per-frame cameras for one setup along the path."""
+    """Frames and per-frame cameras for one setup along the path (``rng`` None: noise-free
+    frames; a ``settled`` exposure meters each frame on its own and does not lag)."""
     exp = setup["exposure"]
     ae = AutoExposure(target=exp.get("target", 0.45), speed=exp.get("speed", 0.5),
                       delay=exp.get("delay", 0))
@@ -63,6 +66,8 @@ def _expose_sequence(radiances, setup: dict, camera: Camera, rng) -> tuple[list,
         camera = replace(camera, exposure_time=camera.exposure_time * 2.0 ** exp["bias_stops"])
     frames, cameras = [], []
     for radiance in radiances:
+        if exp["mode"] == "settled":
+            camera = ae.converge(camera, radiance)
         frame = camera.capture(radiance, rng)
         frames.append(frame)
         cameras.append(camera.to_dict())
@@ -73,9 +78,10 @@ def _expose_sequence(radiances, setup: dict, camera: Camera, rng) -> tuple[list,
 
 def render_scene_set(
     folder: Path, index: int, *, seed: int, split: str, poses: int, setups: int,
-    width: int, height: int, spp: int, fov: float, variant: str,
+    width: int, height: int, spp: int, fov: float, variant: str, clean: bool = False,
 ) -> dict:
-    """Render one scene's illumination set into ``folder``; returns its metadata."""
+    """Render one scene's illumination set into ``folder``; returns its metadata (``clean``:
+    see the module doc; the scene, path and lights are those of the same set without it)."""
     rng = scene_rng(seed, split, index)
     spec = random_scene(rng, split, scene_id=folder.name)
     low, high = camera_region(spec["room"])
@@ -92,9 +98,11 @@ def render_scene_set(
     setup_specs = []
     for k in range(setups):
         setup = random_setup(rng, renderer.lights)
+        if clean:
+            setup["exposure"] = {"mode": "settled", "target": setup["exposure"].get("target", 0.45)}
         radiances = [combine_layers(frame_layers, setup["weights"]) for frame_layers in layers]
         camera = random_camera(rng)
-        noise = scene_rng(seed, split, index, k)
+        noise = None if clean else scene_rng(seed, split, index, k)
         frames, cameras = _expose_sequence(radiances, setup, camera, noise)
         sub = folder / f"illum_{k:02d}"
         sub.mkdir(parents=True, exist_ok=True)
@@ -104,7 +112,7 @@ def render_scene_set(
     fx, fy, cx, cy = renderer.intrinsics()
     return {
         "kind": "illumination-set", "scene": spec["id"], "split": split, "seed": seed,
-        "index": index, "width": width, "height": height,
+        "index": index, "width": width, "height": height, "clean": clean,
         "intrinsics": {"fx": fx, "fy": fy, "cx": cx, "cy": cy},
         "render": {"variant": renderer.variant, "integrator": "path", "max_depth": 3, "spp": spp,
                    "fov": fov, "seconds": render_s, "layers": len(path) * len(renderer.lights),
@@ -116,9 +124,11 @@ def render_scene_set(
 def render_illumination_sets(
     out: Path, *, scenes: int, poses: int = 8, setups: int = 5, width: int = 376,
     height: int = 240, spp: int = 16, fov: float = 75.0, seed: int = 0, split: str = "train",
-    first: int = 0, variant: str = "llvm_ad_rgb", overwrite: bool = False, resume: bool = False,
+    first: int = 0, variant: str = "llvm_ad_rgb", clean: bool = False, overwrite: bool = False,
+    resume: bool = False,
 ) -> dict:
-    """Render ``scenes`` illumination sets (scene indices ``first`` ..) under ``out``.
+    """Render ``scenes`` illumination sets (scene indices ``first`` ..) under ``out``
+    (``clean``: settled exposures, no sensor noise; see the module doc).
 
     Returns a summary: scenes rendered/skipped, frames written, render seconds per layer.
     ``split`` "test" draws scenes and textures from the held-out pool (never in training).
@@ -147,7 +157,7 @@ def render_illumination_sets(
             folder.mkdir()
             meta = render_scene_set(folder, index, seed=seed, split=split, poses=poses,
                                     setups=setups, width=width, height=height, spp=spp,
-                                    fov=fov, variant=variant)
+                                    fov=fov, variant=variant, clean=clean)
             write_json(folder / METADATA, meta)
             done += 1
             layers += meta["render"]["layers"]
