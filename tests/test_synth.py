@@ -210,7 +210,7 @@ def cv2_shape(path):
     return cv2.imread(str(path), cv2.IMREAD_UNCHANGED).shape
 
 
-def test_clean_illumination_sets_are_noise_free_settled_captures_of_the_same_rooms(tmp_path):
+def test_clean_illumination_sets_are_settled_setups_of_the_same_rooms(tmp_path):
     _mitsuba()
     args = ["--scenes", "1", "--poses", "2", "--setups", "2", "--size", "64x48", "--spp", "2",
             "--seed", "4"]
