@@ -591,6 +591,21 @@ def test_train_command_trains_an_ensemble_of_seeds(tmp_path, clean_images):
         np.testing.assert_array_equal(members[1][key], value)
 
 
+def test_an_ensemble_fine_tunes_each_member_from_its_own(tmp_path, clean_images):
+    paths = [save_weights(tmp_path / f"m{i}.npz", _random_net(i)) for i in (1, 2)]
+    init = save_ensemble(tmp_path / "init.npz", paths)
+    options = ToneOptions(steps=2, pairs=2, seed=5)
+    tuned, card = load_members(tone_train.train_tone_ensemble(clean_images, tmp_path / "ft",
+                                                              options, 2, init=init))
+    assert [m["init"]["member"] for m in card["members"]] == [0, 1]
+    alone = train_tone(clean_images, tmp_path / "alone", dataclasses.replace(options, seed=6),
+                       init=paths[1])
+    for key, value in load_weights(alone)[0].items():  # member 1 is member 1's fine-tuning
+        np.testing.assert_array_equal(tuned[1][key], value)
+    with pytest.raises(HdrvoError, match="ensemble of 2 tone-nets: fine-tune it with --members 2"):
+        tone_train.train_tone_ensemble(clean_images, tmp_path / "three", options, 3, init=init)
+
+
 def test_distilling_an_ensemble_pulls_the_student_towards_it(tmp_path, clean_images):
     nets = [_random_net(seed, profiles=True) for seed in (1, 2)]
     paths = [save_weights(tmp_path / f"m{i}.npz", net) for i, net in enumerate(nets)]

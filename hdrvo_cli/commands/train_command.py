@@ -44,7 +44,8 @@ def _crop(text: str | None) -> tuple[int, int] | None:
 @click.option("--out", "-o", required=True, type=click.Path(path_type=Path),
               help="Output folder: OUT/<stage>/ (checkpoint, logs, weights) and OUT/<model>.pt.")
 @click.option("--init", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              help="Start from these weights (tensors whose names and shapes match).")
+              help="Start from these weights (tensors whose names and shapes match; a "
+                   "tone-net ensemble: each of --members from its own member).")
 @click.option("--init-vgg19", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               help="ft-*: torchvision vgg19 .pth for the encoder (first 8 convs frozen).")
 @click.option("--epochs", default="10", show_default=True,

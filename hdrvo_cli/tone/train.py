@@ -269,13 +269,24 @@ def _validation(images: list[np.ndarray], options: ToneOptions) -> tuple:
     return inputs, capture_targets(options, inputs, targets), _tolerance(options, 32, gen)
 
 
+def _init_weights(init: Path, member: int | None) -> tuple[dict[str, np.ndarray], dict]:
+    """``(params, card)`` of the single network ``init``, or of its ``member`` (an index)
+    where ``init`` is an ensemble."""
+    if member is None:
+        return load_weights(init)
+    members, card = load_members(init)
+    return members[member], card["members"][member]
+
+
 def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
-               init: Path | None = None, resume: bool = False, overwrite: bool = False) -> Path:
+               init: Path | None = None, member: int | None = None, resume: bool = False,
+               overwrite: bool = False) -> Path:
     """Train on the images under ``data``; writes ``out/checkpoint.pt``, ``out/log.csv`` and
     the weights ``out/tone-net.npz`` (also every ``save_every`` steps). Returns the weights.
 
     ``init``: start from these tone-net weights (fine-tuning; their card's history is kept
-    under ``init``). Every 10th image (sorted order) is held out for validation.
+    under ``init``), from its ``member`` (an index) where ``init`` is an ensemble. Every
+    10th image (sorted order) is held out for validation.
     """
     out = Path(out)
     if options.pairs < 2:
@@ -316,7 +327,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
     card: dict = {"training_data": str(data), "images": len(images),
                   "options": dataclasses.asdict(options)}
     if init is not None:
-        params, init_card = load_weights(init)
+        params, init_card = _init_weights(init, member)
         if exposure_normalized(init_card) != options.normalize_exposure:
             raise HdrvoError(f"--init {init}: trained "
                              f"{'with' if exposure_normalized(init_card) else 'without'} "
@@ -325,7 +336,7 @@ def train_tone(data: Path, out: Path, options: ToneOptions = ToneOptions(), *,
             net.load_state_dict({k: torch.from_numpy(v) for k, v in params.items()})
         except RuntimeError as exc:
             raise HdrvoError(f"--init {init}: {str(exc).splitlines()[0]}") from None
-        card["init"] = {"path": str(init), "card": init_card}
+        card["init"] = {"path": str(init), "member": member, "card": init_card}
     opt = torch.optim.Adam(net.parameters(), lr=options.lr)
     # warm-up: 5 % of the steps, at least 2.5 (torch divides by zero on exactly one)
     warmup = min(0.9, max(0.05, 2.5 / options.steps))
@@ -398,16 +409,22 @@ def train_tone_ensemble(data: Path, out: Path, options: ToneOptions, members: in
     under ``out/seed-<s>/`` (each as :func:`train_tone`, one after the other; ``resume``
     continues each where it stopped and starts the missing ones) and write their ensemble
     ``out/tone-net.npz``. One network alone varies from seed to seed about as much as
-    training recipes differ on VO; the ensemble averages that variance out. Returns the
-    ensemble's weights."""
+    training recipes differ on VO; the ensemble averages that variance out. An ensemble
+    ``init`` of as many members fine-tunes each member from its own. Returns the ensemble's
+    weights."""
     out = Path(out)
+    size = 1 if init is None else len(load_members(init)[0])
+    if size > 1 and size != members:
+        raise HdrvoError(f"--init {init} is an ensemble of {size} tone-nets: fine-tune it "
+                         f"with --members {size} (each member from its own)")
     if members < 2:
         return train_tone(data, out, options, init=init, resume=resume, overwrite=overwrite)
     _check_empty(out, resume, overwrite)
     paths = []
-    for seed in range(options.seed, options.seed + members):
+    for index, seed in enumerate(range(options.seed, options.seed + members)):
         folder = out / f"seed-{seed}"
         paths.append(train_tone(data, folder, dataclasses.replace(options, seed=seed), init=init,
+                                member=index if size > 1 else None,
                                 resume=resume and (folder / "checkpoint.pt").is_file(),
                                 overwrite=overwrite))
     return save_ensemble(out / "tone-net.npz", paths)
