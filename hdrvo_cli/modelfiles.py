@@ -6,10 +6,8 @@ import os
 from pathlib import Path
 
 MODELS_ENV = "HDRVO_MODELS_DIR"
-# named models that are tone-net at a run-time profile: name -> (weights file's name, profile);
-# the direct profile has weights of its own (fine-tuned on rooms: docs/tone-net.md)
-VARIANTS = {"tone-net-direct": ("tone-net-direct", "direct"),
-            "tone-net-feature": ("tone-net", "feature")}
+# named models that are another's weights at a run-time profile: name -> (weights, profile)
+VARIANTS = {"tone-net-direct": ("tone-net", "direct"), "tone-net-feature": ("tone-net", "feature")}
 
 
 def models_dir() -> Path:
@@ -23,7 +21,7 @@ def models_dir() -> Path:
 
 def shipped_weights(name: str) -> Path | None:
     """The weights file a named network loads from (``models_dir() / <name>.pt`` or ``.npz``),
-    or None when there is none; a :data:`VARIANTS` name loads the file it names."""
+    or None when there is none; a :data:`VARIANTS` name loads its base's file."""
     name = VARIANTS.get(name, (name,))[0]
     return next((path for path in (models_dir() / f"{name}{suffix}" for suffix in (".pt", ".npz"))
                  if path.is_file()), None)

@@ -636,39 +636,18 @@ def test_distilling_an_ensemble_pulls_the_student_towards_it(tmp_path, clean_ima
                                                                  teacher=str(teacher_path)))
 
 
-def test_each_named_model_loads_the_weights_file_it_names(tmp_path, monkeypatch):
-    save_weights(tmp_path / "tone-net.npz", _random_net(1, profiles=True))
-    save_weights(tmp_path / "tone-net-direct.npz", _random_net(2, profiles=True))
-    monkeypatch.setenv("HDRVO_MODELS_DIR", str(tmp_path))
-    image = cv2.GaussianBlur(np.random.default_rng(0).random((96, 128)).astype(np.float32),
-                             (0, 0), 2) * 0.3
-    for name, (weights, profile) in {**VARIANTS, "tone-net": ("tone-net", "balanced")}.items():
-        named = tone_enhancer(name)
-        assert named.profile == profile
-        np.testing.assert_array_equal(
-            named(image), tone_enhancer(str(tmp_path / f"{weights}.npz"), profile=profile)(image))
-    other = tone_enhancer(str(tmp_path / "tone-net.npz"), profile="direct")(image)
-    assert np.abs(tone_enhancer("tone-net-direct")(image) - other).max() > 0.01
-    (tmp_path / "tone-net-direct.npz").unlink()
-    with pytest.raises(HdrvoError, match="no tone-net-direct.npz in"):
-        tone_enhancer("tone-net-direct")
-
-
-# the direct profile denoises before its curves, so it raises gradient energy less
-@pytest.mark.parametrize(("name", "gain"), [("tone-net", 2.0), ("tone-net-direct", 1.5)])
-def test_shipped_weights_brighten_the_dark_and_keep_detail(name, gain, euroc_dir):
-    if not (models_dir() / f"{name}.npz").is_file():
-        pytest.skip(f"no shipped {name} weights in {models_dir()}")
+@pytest.mark.skipif(not SHIPPED.is_file(), reason=f"no shipped tone-net weights at {SHIPPED}")
+def test_shipped_weights_brighten_the_dark_and_keep_detail(euroc_dir):
     path = sorted((euroc_dir / "cam0" / "data").glob("*.png"))[40]
     clean = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE).astype(np.float32) / 255
-    enhancer = tone_enhancer(name)
+    enhancer = tone_enhancer()
     for factor in (0.05, 0.2):
         dark = degrade_image(clean, "dark", index=0, count=1, factor=factor)
         enhancer.reset()
         out = enhancer(dark)
         assert 0.3 < out.mean() < 0.7, factor
         gx = cv2.Sobel(out, cv2.CV_32F, 1, 0)
-        assert np.mean(gx**2) > gain * np.mean(cv2.Sobel(dark, cv2.CV_32F, 1, 0) ** 2)
+        assert np.mean(gx**2) > 2 * np.mean(cv2.Sobel(dark, cv2.CV_32F, 1, 0) ** 2)
     enhancer.reset()
     first = enhancer(clean)
     for _ in range(5):  # a static camera under constant light: the output stays put

@@ -186,12 +186,12 @@ NETWORK_OPTIONS = ("device", "precision")
 
 def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
                   profile: str | None = None, **options) -> ToneEnhancer:
-    """Registry factory: the shipped ``tone-net`` (``tone-net-<profile>``: at that profile,
-    from the weights :data:`VARIANTS` names) or a ``.npz`` weights path (a single network or
-    an ensemble). ``threads`` sets OpenCV's threads for the whole process (1 is best beside
-    a VO on 2 cores); ``options``: any of :data:`SETTINGS` (see :class:`ToneEnhancer`),
-    which override the profile's; the torch networks' ``device`` and ``precision`` are
-    accepted and ignored. Any other option is an error."""
+    """Registry factory: the shipped ``tone-net`` (``tone-net-<profile>``: at that profile)
+    or a ``.npz`` weights path (a single network or an ensemble). ``threads`` sets OpenCV's
+    threads for the whole process (1 is best beside a VO on 2 cores); ``options``: any of
+    :data:`SETTINGS` (see :class:`ToneEnhancer`), which override the profile's; the torch
+    networks' ``device`` and ``precision`` are accepted and ignored. Any other option is an
+    error."""
     unknown = sorted(set(options) - set(SETTINGS) - set(NETWORK_OPTIONS))
     if unknown:
         raise HdrvoError(f"tone-net has no option {', '.join(unknown)}; it takes "
@@ -201,11 +201,12 @@ def tone_enhancer(model: str | Path = NAME, threads: int | None = None,
         if threads < 1:
             raise HdrvoError(f"threads must be >= 1, got {threads}")
         cv2.setNumThreads(threads)
-    if str(model) in (NAME, *VARIANTS):
-        weights, profile = VARIANTS.get(str(model), (NAME, profile))
-        path = shipped_weights(str(model))
+    if str(model) in VARIANTS:
+        model, profile = VARIANTS[str(model)]
+    if str(model) == NAME:
+        path = shipped_weights(NAME)
         if path is None:
-            raise HdrvoError(f"no trained weights for '{model}' yet: no {weights}.npz in "
+            raise HdrvoError(f"no trained weights for '{NAME}' yet: no {NAME}.npz in "
                              f"{models_dir()}")
     else:
         path = Path(model)
