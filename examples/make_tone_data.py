@@ -12,9 +12,8 @@ VO benchmark's rows — is among them. Images are linked or written as PNG; noth
 
 With ROOMS, a folder of ``hdrvo synth sets --clean`` (rooms from the training pool, which no
 test sequence draws from), one frame per room is linked too: the first pose's setup with the
-least clipping among those with mean brightness 0.2-0.6 and under 3 % clipped. The direct
-profile's weights, ``models/tone-net-direct.npz``, were fine-tuned on that folder
-(``models/README.md``).
+least clipping among those with mean brightness 0.2-0.6 and under 3 % clipped: the data the
+`rooms` ensemble of docs/vo-benchmark.md was fine-tuned on (not shipped).
 """
 
 from __future__ import annotations
