@@ -1,4 +1,4 @@
-"""Load a script of ``benchmarks/`` as a module, for tests of its functions."""
+"""Load a script of ``benchmarks/`` or ``examples/`` as a module, for tests of its functions."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ import importlib.util
 from pathlib import Path
 from types import ModuleType
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+REPO = Path(__file__).resolve().parents[1]
 
 
-def load_benchmark(name: str) -> ModuleType:
-    """``benchmarks/<name>.py`` as a module (its ``main`` not run)."""
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+def load_benchmark(name: str, folder: str = "benchmarks") -> ModuleType:
+    """``<folder>/<name>.py`` of the repository as a module (its ``main`` not run)."""
+    spec = importlib.util.spec_from_file_location(name, REPO / folder / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
