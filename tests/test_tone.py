@@ -22,7 +22,16 @@ from hdrvo_cli.enhancers.registry import create_enhancer
 from hdrvo_cli.errors import HdrvoError
 from hdrvo_cli.modelfiles import VARIANTS, models_dir
 from hdrvo_cli.tone import train as tone_train
-from hdrvo_cli.tone.curve import KEY_DELTA, LOW_H, LOW_W, apply_curve, low_view, noise_map
+from hdrvo_cli.tone.curve import (
+    KEY_DELTA,
+    LOW_H,
+    LOW_W,
+    NOISE_FLOOR,
+    VIEW_EPS,
+    apply_curve,
+    low_view,
+    noise_map,
+)
 from hdrvo_cli.tone.data import CROP, collect_images, target, training_batch
 from hdrvo_cli.tone.enhancer import (
     DEFAULT_PROFILE,
@@ -238,6 +247,19 @@ def test_noise_map_measures_pixel_noise_not_smooth_content():
     assert noise_map(ramp).max() < 1e-4  # a linear ramp is no noise
     noisy = ramp + np.random.default_rng(0).normal(0, 0.02, ramp.shape).astype(np.float32)
     assert np.median(noise_map(noisy)) == pytest.approx(0.02, rel=0.1)
+
+
+@pytest.mark.parametrize("shape", [(480, 752), (120, 160), (47, 63), (20, 30)])
+def test_view_is_the_frame_and_its_noise_map_area_resized_each(shape):
+    # one two-channel resize stands in for two single-channel ones: the values must not move
+    image = np.random.default_rng(1).random(shape, dtype=np.float32)
+    view, gain = low_view(image)
+    small = cv2.resize(image, (LOW_W, LOW_H), interpolation=cv2.INTER_AREA)
+    assert gain == 1.0
+    np.testing.assert_array_equal(view[0], small)
+    np.testing.assert_array_equal(view[1], np.log(small + VIEW_EPS).astype(np.float32))
+    np.testing.assert_array_equal(
+        view[2], np.log(noise_map(image) + NOISE_FLOOR).astype(np.float32))
 
 
 def test_noise_pairs_share_lighting_and_lighting_pairs_do_not():

@@ -66,11 +66,17 @@ def noise_response(image: np.ndarray) -> np.ndarray:
     return np.abs(response, out=response)
 
 
+def _area(image: np.ndarray) -> np.ndarray:
+    """``(H, W)`` or ``(H, W, C)`` -> ``(LOW_H, LOW_W)`` or ``(LOW_H, LOW_W, C)``: the view's
+    area average (each channel on its own: a C-channel image gives the same values as C
+    single-channel resizes)."""
+    return cv2.resize(image, (LOW_W, LOW_H), interpolation=cv2.INTER_AREA)
+
+
 def noise_map(image: np.ndarray) -> np.ndarray:
     """``(H, W)`` float32 [0, 1] -> ``(LOW_H, LOW_W)`` float32 >= 0: the local noise standard
     deviation (Immerkaer's estimator, reflected borders, area-averaged to the view)."""
-    return cv2.resize(noise_response(image), (LOW_W, LOW_H),
-                      interpolation=cv2.INTER_AREA) * NOISE_SCALE
+    return _area(noise_response(image)) * NOISE_SCALE
 
 
 def exposure_gain(small: np.ndarray) -> float:
@@ -85,8 +91,11 @@ def low_view(image: np.ndarray, normalize: bool = False) -> tuple[np.ndarray, fl
     """``(H, W)`` float32 [0, 1] -> ``(view, gain)``: the ``(3, LOW_H, LOW_W)`` float32 view
     (the area-downsampled frame, its ``log(x + VIEW_EPS)`` and ``log(noise + NOISE_FLOOR)``)
     of the frame scaled by ``gain`` (:func:`exposure_gain` with ``normalize``, else 1)."""
-    small = cv2.resize(image, (LOW_W, LOW_H), interpolation=cv2.INTER_AREA)
-    noise = noise_map(image)
+    # the frame and its noise response as one two-channel resize: the values of two resizes
+    # (and of noise_map) in about half the time, as a second channel costs OpenCV's area
+    # resize little (docs/benchmarks.md)
+    both = _area(cv2.merge([image, noise_response(image)]))
+    small, noise = both[..., 0], both[..., 1] * NOISE_SCALE
     gain = exposure_gain(small) if normalize else 1.0
     if gain != 1.0:
         small, noise = small * gain, noise * gain
