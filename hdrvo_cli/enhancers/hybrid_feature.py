@@ -8,9 +8,9 @@ levels), where CLAHE's local gain turns what noise is left into corners that do 
 The blend's weight follows a running mean of the frame's noise, so the look does not flicker
 with the noise estimate and moves over a few frames when the light changes. With the
 feature profile's slower grid (2026-12-23) it meets ORB-SLAM3's tracking goal on 8 of the
-benchmark's 9 rows and its ATE goal on 3 of 7 (tone-net-feature: 6 and 2), but tracks
-less of held-out seeds 3 and 5 over every run; by the rule set before those runs
-tone-net-feature stays the recommendation.
+benchmark's 9 rows and its ATE goal on 3 of 7 (tone-net-feature: 6 and 2); over every run
+it tracks more of four held-out sets of seven and 3.5-7 points less of the other three; by
+the rules set before those runs tone-net-feature stays the recommendation.
 """
 
 from __future__ import annotations
