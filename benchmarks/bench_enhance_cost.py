@@ -3,14 +3,18 @@
 Runs the real ``hdrvo enhance IN OUT -m MODEL --no-progress`` command (a fresh process:
 imports, model load, every conversion and copy) on the same frames for ``none`` and each
 model, once with the first frame only and once with all of them, round robin, and reports
-per model the median over ``--repeats`` of:
+per model the median over ``--repeats`` of, each from the four runs of one repeat:
 
 - start-up added: ``T(model, 1 frame) - T(none, 1 frame)`` (imports, loading, first frame);
 - per-frame added: ``[(T(model, N) - T(model, 1)) - (T(none, N) - T(none, 1))] / (N - 1)``,
-  the steady-state cost per frame over ``none``.
+  the steady-state cost per frame over ``none``,
+
+and the range of the per-frame figure over the repeats (how noisy the run was).
 
 Frames: the 95 EuRoC frames (752x480) in ../shared/data played ``--loops`` times, and the
-same resized to 160x120 (INTER_AREA). Prints; asserts nothing.
+same resized to 160x120 (INTER_AREA) played ``--small-loops`` times (a 160x120 frame costs
+so little that a process's start-up noise would swamp it over a few hundred frames).
+Prints; asserts nothing.
 
     python benchmarks/bench_enhance_cost.py --models tone-net,clahe,small-cnn --repeats 5
 """
@@ -67,36 +71,41 @@ def main() -> None:
     parser.add_argument("--models", default="tone-net,clahe")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--loops", type=int, default=4,
-                        help="play the frames this many times (longer runs, less noise)")
+                        help="play the frames this many times at 752x480 (less noise)")
+    parser.add_argument("--small-loops", type=int, default=20,
+                        help="play the frames this many times at 160x120")
     args = parser.parse_args()
     src = args.data / "cam0" / "data"
     if not src.is_dir():
         raise SystemExit(f"benchmark data not found: {src} (see ../shared/data/README.md)")
     frames = sorted(src.glob("*.png"))
     models = ["none", *[m.strip() for m in args.models.split(",") if m.strip() != "none"]]
-    print(f"{len(frames)} EuRoC frames x {args.loops}; {os.cpu_count()} CPUs, load average "
-          f"{os.getloadavg()[0]:.1f}; median of {args.repeats} round-robin repeats")
-    print(f"{'resolution':<12}{'model':<12}{'start-up added (s)':>20}{'per frame added (ms)':>22}")
+    print(f"{len(frames)} EuRoC frames x {args.loops} (752x480) and x {args.small_loops} "
+          f"(160x120); {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}; median "
+          f"of {args.repeats} round-robin repeats")
+    print(f"{'resolution':<12}{'model':<18}{'start-up added (s)':>20}"
+          f"{'per frame added (ms)':>22}{'range (ms)':>16}")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        for size in (None, (160, 120)):
-            full, one = prepare(frames, root, size, args.loops)
-            runs: dict[tuple[str, str], list[float]] = {}
+        for size, loops in ((None, args.loops), ((160, 120), args.small_loops)):
+            full, one = prepare(frames, root, size, loops)
+            n = len(frames) * loops
+            startup: dict[str, list[float]] = {model: [] for model in models}
+            steady: dict[str, list[float]] = {model: [] for model in models}  # ms per frame
             for _ in range(args.repeats):
                 for model in models:
-                    for label, folder in (("one", one), ("all", full)):
-                        runs.setdefault((model, label), []).append(timed(folder, model, root))
-            t = {key: statistics.median(values) for key, values in runs.items()}
-            n = len(frames) * args.loops
+                    first, every = timed(one, model, root), timed(full, model, root)
+                    startup[model].append(first)
+                    steady[model].append(1000 * (every - first) / (n - 1))
             label = "752x480" if size is None else f"{size[0]}x{size[1]}"
             for model in models[1:]:
-                startup = t[model, "one"] - t["none", "one"]
-                per_frame = ((t[model, "all"] - t[model, "one"]) -
-                             (t["none", "all"] - t["none", "one"])) / (n - 1)
-                print(f"{label:<12}{model:<12}{startup:>20.3f}{1000 * per_frame:>22.2f}")
-            base = (t["none", "all"] - t["none", "one"]) / (n - 1)
-            print(f"{label:<12}{'(none)':<12}{t['none', 'one']:>20.3f}{1000 * base:>22.2f}"
-                  "   <- none itself: process for 1 frame (s), ms per frame")
+                added = [s - b for s, b in zip(startup[model], startup["none"], strict=True)]
+                ms = [s - b for s, b in zip(steady[model], steady["none"], strict=True)]
+                print(f"{label:<12}{model:<18}{statistics.median(added):>20.3f}"
+                      f"{statistics.median(ms):>22.2f}{f'{min(ms):.2f}-{max(ms):.2f}':>16}")
+            base = steady["none"]
+            print(f"{label:<12}{'(none itself)':<18}{'':>20}{statistics.median(base):>22.2f}"
+                  f"{f'{min(base):.2f}-{max(base):.2f}':>16}   <- ms per frame")
 
 
 if __name__ == "__main__":
