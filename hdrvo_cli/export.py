@@ -16,7 +16,7 @@ sub-pixel upsampling convs) and checked against the unmodified network. The mode
 ``model_card.json`` and ``io.json``; ONNX ``metadata_props`` ``model_card`` and ``io``.
 
 tone-net is not traced: :func:`export_tone` writes its whole streaming step as an ONNX graph
-(:mod:`hdrvo_cli.tone.stream_onnx`, fixed ``(1, 4, 12, 16)`` state) and checks it against
+(:mod:`hdrvo_cli.tone.stream_onnx`, fixed ``(1, 5, 12, 16)`` state) and checks it against
 hdrvo's NumPy/OpenCV enhancer.
 """
 

@@ -31,6 +31,8 @@ from hdrvo_cli.tone.curve import (
     apply_curve,
     low_view,
     noise_map,
+    scaled_view,
+    view_parts,
 )
 from hdrvo_cli.tone.data import CROP, collect_images, target, training_batch
 from hdrvo_cli.tone.enhancer import (
@@ -407,6 +409,41 @@ def test_streaming_state_is_a_moving_average_that_resets():
         ToneEnhancer(enhancer.members, smoothing=0.0)
 
 
+def test_adaptation_compensates_a_brightness_change_and_decays():
+    """Below 1, the frame after a step is seen and curved scaled back towards the brightness
+    before it, the share rule sees the compensated brightness, and the compensation decays by
+    ``adaptation`` a frame."""
+    members = _random_net().arrays()
+    enhancer = ToneEnhancer(members, smoothing=0.5, adaptation=0.25)
+    plain = ToneEnhancer(members, smoothing=0.5)
+    assert plain.adaptation == 1.0
+    assert plain.compensation(0.0) == plain.compensation(-1.4) == 0.0  # never compensates
+    texture = np.random.default_rng(0).random((96, 128), dtype=np.float32)
+    bright = 0.2 + 0.6 * texture
+    dark = bright / 4
+    mean = {k: view_parts(f)[0].mean() for k, f in (("bright", bright), ("dark", dark))}
+    step = np.log(mean["bright"] + KEY_DELTA) - np.log(mean["dark"] + KEY_DELTA)
+    gain = np.exp(0.75 * step)  # about 2.8: the dark frame is brought most of the way back
+    forward = ToneForward(enhancer.members)
+    fresh_bright = forward(low_view(bright)[0])
+    fresh_dark = forward(scaled_view(*view_parts(dark), scale=gain)[0])
+    seen = abs(np.log(mean["dark"] + KEY_DELTA) + 0.75 * step - np.log(mean["bright"] + KEY_DELTA))
+    share = max(0.5, seen / enhancer.light_change)
+    assert share < 1  # uncompensated, the 4x step would take the new curves whole
+    enhancer(bright)
+    expected = apply_curve(dark, fresh_bright + share * (fresh_dark - fresh_bright), gain)
+    np.testing.assert_allclose(enhancer(dark), expected, atol=1e-4)
+    assert enhancer._compensation == pytest.approx(0.75 * step, rel=1e-5)
+    for frames in range(2, 5):
+        enhancer(dark)
+        assert enhancer._compensation == pytest.approx(0.75 ** frames * step, rel=1e-4)
+    enhancer.reset()
+    enhancer(dark)
+    assert enhancer._compensation == 0.0
+    with pytest.raises(HdrvoError, match="adaptation"):
+        ToneEnhancer(members, adaptation=0.0)
+
+
 def test_a_brightness_change_raises_the_new_frames_share():
     """Between the moving average and a switch: the share grows with the log change."""
     enhancer = ToneEnhancer(_random_net().arrays(), smoothing=0.5, light_change=0.4)
@@ -423,12 +460,13 @@ def test_a_brightness_change_raises_the_new_frames_share():
 @pytest.mark.parametrize("profile", PROFILES)
 def test_each_profile_keeps_its_own_running_grid(profile):
     """The new frame's share in the running grid is the profile's (the feature profile's
-    grid is the slowest); a given smoothing overrides it."""
+    grid is the slowest); a given smoothing overrides it (no exposure compensation here)."""
     assert SMOOTHING["feature"] < SMOOTHING["direct"] == SMOOTHING["balanced"]
     net = _random_net(3, profiles=True)
     a, b = np.full((96, 128), 0.5, np.float32), np.full((96, 128), 0.53, np.float32)
     for smoothing, share in ((None, SMOOTHING[profile]), (0.9, 0.9)):
-        enhancer = ToneEnhancer(net.arrays(), profile=profile, smoothing=smoothing)
+        enhancer = ToneEnhancer(net.arrays(), profile=profile, smoothing=smoothing,
+                                adaptation=1.0)
         assert enhancer.smoothing == share and enhancer.settings()["smoothing"] == share
         fresh_a, fresh_b = (enhancer._forward(enhancer.view(enhancer.prefiltered(f))[0])
                             for f in (a, b))

@@ -87,20 +87,34 @@ def exposure_gain(small: np.ndarray) -> float:
     return float(np.clip(KEY / level, GAIN_MIN, GAIN_MAX))
 
 
-def low_view(image: np.ndarray, normalize: bool = False) -> tuple[np.ndarray, float]:
-    """``(H, W)`` float32 [0, 1] -> ``(view, gain)``: the ``(3, LOW_H, LOW_W)`` float32 view
-    (the area-downsampled frame, its ``log(x + VIEW_EPS)`` and ``log(noise + NOISE_FLOOR)``)
-    of the frame scaled by ``gain`` (:func:`exposure_gain` with ``normalize``, else 1)."""
+def view_parts(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(H, W)`` float32 [0, 1] -> the ``(LOW_H, LOW_W)`` float32 area-downsampled frame and
+    local noise level (as :func:`noise_map`), from which :func:`scaled_view` builds a view."""
     # the frame and its noise response as one two-channel resize: the values of two resizes
     # (and of noise_map) in about half the time, as a second channel costs OpenCV's area
     # resize little (docs/benchmarks.md)
     both = _area(cv2.merge([image, noise_response(image)]))
-    small, noise = both[..., 0], both[..., 1] * NOISE_SCALE
-    gain = exposure_gain(small) if normalize else 1.0
+    return both[..., 0], both[..., 1] * NOISE_SCALE
+
+
+def scaled_view(small: np.ndarray, noise: np.ndarray, normalize: bool = False,
+                scale: float = 1.0) -> tuple[np.ndarray, float]:
+    """:func:`view_parts`' output -> ``(view, gain)``: the ``(3, LOW_H, LOW_W)`` float32 view
+    (the frame, its ``log(x + VIEW_EPS)`` and ``log(noise + NOISE_FLOOR)``) of the frame
+    scaled by ``gain``: ``scale`` (> 0) times, with ``normalize``, the :func:`exposure_gain`
+    of the frame so scaled."""
+    gain = scale * (exposure_gain(small * scale if scale != 1.0 else small) if normalize
+                    else 1.0)
     if gain != 1.0:
         small, noise = small * gain, noise * gain
     view = np.stack([small, np.log(small + VIEW_EPS), np.log(noise + NOISE_FLOOR)])
     return view.astype(np.float32), gain
+
+
+def low_view(image: np.ndarray, normalize: bool = False) -> tuple[np.ndarray, float]:
+    """``(H, W)`` float32 [0, 1] -> ``(view, gain)``: :func:`scaled_view` of the frame's
+    :func:`view_parts` (``gain``: :func:`exposure_gain` with ``normalize``, else 1)."""
+    return scaled_view(*view_parts(image), normalize)
 
 
 def bound_coefficients(raw: np.ndarray) -> np.ndarray:

@@ -12,7 +12,16 @@ import numpy as np
 from ..enhancers.registry import Enhancer
 from ..errors import HdrvoError
 from ..modelfiles import VARIANTS, models_dir, shipped_weights
-from .curve import KEY_DELTA, LOW_H, LOW_W, VIEW_CHANNELS, apply_curve, low_view
+from .curve import (
+    KEY_DELTA,
+    LOW_H,
+    LOW_W,
+    VIEW_CHANNELS,
+    apply_curve,
+    low_view,
+    scaled_view,
+    view_parts,
+)
 from .denoise import gaussian_denoise, guided_denoise
 from .forward import ToneForward
 from .stretch import contrast_stretch, flat_gain
@@ -41,8 +50,15 @@ STRETCH = {"direct": 0.0, "balanced": 0.0, "feature": 0.002}
 # profile: DSO selects pixels 7 gray levels above their block's median gradient (near 1 level
 # on a bare wall), and a frame without one strong edge leaves it too few
 MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
+# the share per frame by which the exposure compensation of a brightness change decays, per
+# profile (1: none). DSO fits one affine brightness map per frame: after a light switch the
+# direct profile first curves the frame scaled back to the brightness before it, with the
+# curves of before, and re-adapts over about 1 / ADAPTATION frames
+ADAPTATION = {"direct": 0.1, "balanced": 1.0, "feature": 1.0}
+MAX_COMPENSATION = 32.0  # the most the compensation scales a frame, up or down
 # ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
-SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change")
+SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change",
+            "adaptation")
 
 
 class ToneEnhancer(Enhancer):
@@ -55,6 +71,11 @@ class ToneEnhancer(Enhancer):
     on :meth:`reset` (the caller resets on a resolution change and ``--reset-every``). Where
     the log of the frame's mean brightness jumps (a light switched), the new prediction's weight
     rises to 1 at a change of ``light_change``, so the output does not dip for frames.
+    ``adaptation`` (in (0, 1]; default: the profile's, :data:`ADAPTATION`) below 1 first
+    compensates a change of brightness: the view and the curve see the frame scaled by a
+    gain whose log takes each frame's change of the log mean brightness, negated, and
+    decays by ``adaptation`` per frame (bounded by :data:`MAX_COMPENSATION`); the
+    ``light_change`` rule then sees the compensated brightness.
 
     ``members``: one network's parameters, or several (an ensemble of seeds), whose fresh
     grids are averaged. ``profile`` (a :data:`PROFILES` key; default ``balanced``) applies to
@@ -80,7 +101,7 @@ class ToneEnhancer(Enhancer):
                  smoothing: float | None = None, profile: str | None = None,
                  denoise: float | None = None, guided: float | None = None,
                  stretch: float | None = None, min_gradient: float | None = None,
-                 light_change: float = LIGHT_CHANGE) -> None:
+                 light_change: float = LIGHT_CHANGE, adaptation: float | None = None) -> None:
         if profile is not None and profile not in PROFILES:
             raise HdrvoError(f"unknown tone-net profile '{profile}'; choose one of "
                              f"{', '.join(PROFILES)}")
@@ -113,6 +134,9 @@ class ToneEnhancer(Enhancer):
         if not 0.0 <= self.stretch < 0.5:
             raise HdrvoError(f"tone-net stretch must be in [0, 0.5), got {self.stretch}")
         self.light_change = light_change
+        self.adaptation = ADAPTATION[self.profile] if adaptation is None else adaptation
+        if not 0.0 < self.adaptation <= 1.0:
+            raise HdrvoError(f"tone-net adaptation must be in (0, 1], got {self.adaptation}")
         self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
@@ -120,19 +144,24 @@ class ToneEnhancer(Enhancer):
         self.paddings = pads * len(self.members) if len(pads) == 1 else pads
         self._forward = ToneForward(self.members, self.paddings)
         self._grid: np.ndarray | None = None
-        self._level = 0.0  # the log of the last frame's mean brightness
+        self._level = 0.0  # the log of the last frame's mean brightness, as the curves saw it
+        self._raw: float | None = None  # the same before the compensation
+        self._compensation = 0.0  # the log of the gain that compensates brightness changes
 
     def view(self, image: np.ndarray) -> tuple[np.ndarray, float]:
         """The network's input for ``image`` and the exposure gain applied to it
         (:func:`low_view`, normalizing where the network was trained so), plus, with
         profiles, the profile's tolerance as a constant channel."""
-        view, gain = low_view(image, self.normalized)
+        return self._with_tolerance(*low_view(image, self.normalized))
+
+    def _with_tolerance(self, view: np.ndarray, gain: float) -> tuple[np.ndarray, float]:
         if self._tolerance is not None:
             view = np.concatenate([view, self._tolerance])
         return view, gain
 
     def reset(self) -> None:
         self._grid = None
+        self._raw, self._compensation = None, 0.0
 
     def settings(self) -> dict[str, float | str]:
         return {"profile": self.profile, **{name: getattr(self, name) for name in SETTINGS}}
@@ -147,9 +176,21 @@ class ToneEnhancer(Enhancer):
             image = guided_denoise(image, self.guided, noise)
         return image
 
-    def _advance(self, view: np.ndarray, gain: float) -> np.ndarray:
+    def compensation(self, raw: float) -> float:
+        """Advance the log of the exposure compensation with a frame's ``raw`` level (the
+        log of its view's mean brightness before any gain) and return it (0 where
+        :attr:`adaptation` is 1)."""
+        if self.adaptation < 1.0 and self._raw is not None:
+            bound = float(np.log(MAX_COMPENSATION))
+            self._compensation = float(np.clip(
+                (1.0 - self.adaptation) * (self._compensation + self._raw - raw), -bound, bound))
+        self._raw = raw
+        return self._compensation
+
+    def _advance(self, view: np.ndarray, level: float) -> np.ndarray:
+        """The running grid after a frame whose view is ``view`` and whose brightness as the
+        curves see it has the log ``level``."""
         fresh = self._forward(view)
-        level = float(np.log(view[0].mean() / gain + KEY_DELTA))
         if self._grid is None:
             self._grid = fresh
         else:
@@ -158,18 +199,27 @@ class ToneEnhancer(Enhancer):
         self._level = level
         return self._grid
 
+    def _step(self, image: np.ndarray, noise: float | None) -> tuple[np.ndarray, np.ndarray, float]:
+        """Advance the state with ``image``: the pre-filtered frame, its grid and its gain."""
+        image = self.prefiltered(image, noise)
+        small, noise_level = view_parts(image)
+        raw = float(np.log(small.mean() + KEY_DELTA))
+        compensation = self.compensation(raw)
+        scale = float(np.exp(compensation))
+        view, gain = self._with_tolerance(*scaled_view(small, noise_level, self.normalized,
+                                                        scale))
+        return image, self._advance(view, raw + compensation), gain
+
     def grid(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
         """Advance the state with ``image`` and return the grid applied to it (``noise`` as
         for :meth:`prefiltered`)."""
-        return self._advance(*self.view(self.prefiltered(image, noise)))
+        return self._step(image, noise)[1]
 
     def __call__(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
         """``noise`` as for :meth:`prefiltered`."""
         if image.ndim != 2:
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
-        image = self.prefiltered(image, noise)
-        view, gain = self.view(image)
-        return self.finished(apply_curve(image, self._advance(view, gain), gain))
+        return self.finished(apply_curve(*self._step(image, noise)))
 
     def finished(self, curved: np.ndarray) -> np.ndarray:
         """The curved frame ``(H, W)`` float32 [0, 1] after the profile's output maps: the

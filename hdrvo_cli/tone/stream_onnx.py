@@ -9,9 +9,10 @@ resolution, after the profile's denoising pre-filters and before its output cont
 Inputs and outputs:
 
 - ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
-- ``state``: ``(1, 4, LOW_H / 4, LOW_W / 4)`` float32, the running grid and (fourth channel,
-  constant) the log of the last frame's mean brightness: zeros for the first frame (and after a
-  reset or a resolution change), then the previous ``state_out``;
+- ``state``: ``(1, 5, LOW_H / 4, LOW_W / 4)`` float32, the running grid and, each constant
+  over its channel, the log of the last frame's mean brightness as the curves saw it and the
+  log of the exposure compensation (0 where the profile has none): zeros for the first frame
+  (and after a reset or a resolution change), then the previous ``state_out``;
 - ``enhanced``: ``(1, 1, H, W)`` float32 in [0, 1]; ``state_out``: the new state.
 
 The area downsampling is exact for any ``H, W`` (as OpenCV's ``INTER_AREA``), and so is the
@@ -42,14 +43,15 @@ from .curve import (
     NOISE_SCALE,
     VIEW_EPS,
 )
-from .enhancer import PROFILES, ToneEnhancer
+from .enhancer import MAX_COMPENSATION, PROFILES, ToneEnhancer
 from .forward import GRID_H, GRID_W, member_nodes
 from .onnx_writer import Node, model_bytes
 from .stretch import MAX_GAIN, MIN_SPAN, PARTS, STEP, STRONG
 
 _FLOAT = 1  # TensorProto.FLOAT, for Cast
-# the running grid and the log of the last frame's mean brightness, in and out
-STATE_SHAPE = (1, COEFFICIENTS + 1, GRID_H, GRID_W)
+# the running grid, the log of the last frame's mean brightness (as the curves saw it) and the
+# log of the exposure compensation, in and out
+STATE_SHAPE = (1, COEFFICIENTS + 2, GRID_H, GRID_W)
 
 
 class _Graph:
@@ -231,6 +233,25 @@ def _bounded_mean(g: _Graph, raw: str, members: int) -> str:
     return g.op("ReduceMean", grid, axes=[0], keepdims=1)
 
 
+def _state_channel(g: _Graph, channel: int) -> str:
+    """Channel ``channel`` of the state (constant over the cells) as a scalar."""
+    sliced = g.op("Slice", "state", g.const(f"from{channel}", [channel]),
+                  g.const(f"to{channel + 1}", [channel + 1]), g.const("axis1", [1]))
+    return g.op("ReduceMax", sliced, keepdims=0)
+
+
+def _compensation(g: _Graph, raw: str, started: str, adaptation: float) -> str:
+    """The log of the exposure compensation for a frame whose view's mean brightness has the
+    log ``raw``, as :meth:`ToneEnhancer.compensation` advances it: 0 for a fresh state."""
+    before = _state_channel(g, COEFFICIENTS + 1)
+    last_raw = g.op("Sub", _state_channel(g, COEFFICIENTS), before)
+    change = g.op("Add", before, g.op("Sub", last_raw, raw))
+    bound = float(np.log(MAX_COMPENSATION))
+    decayed = g.op("Clip", g.op("Mul", change, g.const("keep", 1.0 - adaptation)),
+                   g.const("compensation_min", -bound), g.const("compensation_max", bound))
+    return g.op("Mul", started, decayed)
+
+
 def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) -> bytes:
     """The ONNX model of one streaming step of ``enhancer`` (its members, profile, exposure
     normalization, pre-filter and smoothing; see the module docstring), with ``metadata`` as
@@ -249,10 +270,19 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
         return g.op("MatMul", g.op("MatMul", rows, image), cols_t)
 
     small = area(image)
-    level = g.op("Log", g.op("Add", g.op("ReduceMean", small, keepdims=0),
-                             g.const("key_delta", KEY_DELTA)))
     noise = g.op("Mul", area(_noise_response(g, image)), g.const("noise_scale", NOISE_SCALE))
     frame = image
+    g.const("key_delta", KEY_DELTA)
+    started = g.op("Cast", g.op("Greater", g.op("ReduceMax", g.op("Abs", "state"), keepdims=0),
+                                g.const("zerof", 0.0)), to=_FLOAT)
+    level = g.op("Log", g.op("Add", g.op("ReduceMean", small, keepdims=0), "key_delta"))
+    if enhancer.adaptation < 1.0:
+        compensation = _compensation(g, level, started, enhancer.adaptation)
+        scale = g.op("Exp", compensation)
+        small, noise, frame = (g.op("Mul", v, scale) for v in (small, noise, frame))
+        level = g.op("Add", level, compensation)
+    else:
+        compensation = g.const("no_compensation", 0.0)
     if enhancer.normalized:
         log_mean = g.op("ReduceMean", g.op("Log", g.op("Add", small, "key_delta")),
                         axes=[2, 3], keepdims=1)
@@ -270,20 +300,18 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
 
     # the running grid: the fresh one where the state is all zeros, else the moving average,
     # whose share of the fresh grid rises to 1 with the change of brightness (a light switch)
-    started = g.op("Cast", g.op("Greater", g.op("ReduceMax", g.op("Abs", "state"), keepdims=0),
-                                g.const("zerof", 0.0)), to=_FLOAT)
     old = g.op("Slice", "state", g.const("from0", [0]), g.const("to3", [COEFFICIENTS]),
                g.const("axis1", [1]))
-    last = g.op("ReduceMax", g.op("Slice", "state", g.const("to3", [COEFFICIENTS]),
-                                  g.const("to4", [COEFFICIENTS + 1]), "axis1"), keepdims=0)
+    last = _state_channel(g, COEFFICIENTS)
     change = g.op("Div", g.op("Abs", g.op("Sub", level, last)),
                   g.const("light_change", enhancer.light_change))
     weight = g.op("Clip", change, g.const("smoothing", enhancer.smoothing), "onef")
     share = g.op("Sub", g.const("onef", 1.0),
                  g.op("Mul", started, g.op("Sub", "onef", weight)))
     grid = g.op("Add", old, g.op("Mul", share, g.op("Sub", fresh, old)))
-    levels = g.op("Expand", level, g.const("level_shape", [1, 1, GRID_H, GRID_W]))
-    g.op("Concat", grid, levels, axis=1, out="state_out")
+    cells = g.const("level_shape", [1, 1, GRID_H, GRID_W])
+    g.op("Concat", grid, g.op("Expand", level, cells), g.op("Expand", compensation, cells),
+         axis=1, out="state_out")
 
     up = g.op("MatMul", g.op("MatMul", _linear_weights(g, height, GRID_H), grid),
               g.op("Transpose", _linear_weights(g, width, GRID_W), perm=[1, 0]))
@@ -312,12 +340,14 @@ def io_description(enhancer: ToneEnhancer) -> dict:
                    "state": f"{state}: zeros at the first frame, after a reset and when the "
                             "frame size changes, else the previous state_out"},
         "outputs": {"enhanced": "(1, 1, H, W) float32 in [0, 1]",
-                    "state_out": f"{state}: the running coefficient grid (beta, gamma, eps) "
-                                 "and the log of the frame's mean brightness"},
+                    "state_out": f"{state}: the running coefficient grid (beta, gamma, eps), "
+                                 "the log of the frame's mean brightness as the curves saw "
+                                 "it and the log of the exposure compensation"},
         "state_shape": list(STATE_SHAPE),
         "profile": enhancer.profile,
         "smoothing": enhancer.smoothing,
         "light_change": enhancer.light_change,
+        "adaptation": enhancer.adaptation,
         "denoise_sigma": enhancer.denoise,
         "guided_strength": enhancer.guided,
         "stretch_tail": enhancer.stretch,
