@@ -272,10 +272,10 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     small = area(image)
     noise = g.op("Mul", area(_noise_response(g, image)), g.const("noise_scale", NOISE_SCALE))
     frame = image
-    g.const("key_delta", KEY_DELTA)
+    key_delta = g.const("key_delta", KEY_DELTA)
     started = g.op("Cast", g.op("Greater", g.op("ReduceMax", g.op("Abs", "state"), keepdims=0),
                                 g.const("zerof", 0.0)), to=_FLOAT)
-    level = g.op("Log", g.op("Add", g.op("ReduceMean", small, keepdims=0), "key_delta"))
+    level = g.op("Log", g.op("Add", g.op("ReduceMean", small, keepdims=0), key_delta))
     if enhancer.adaptation < 1.0:
         compensation = _compensation(g, level, started, enhancer.adaptation)
         scale = g.op("Exp", compensation)
@@ -284,7 +284,7 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     else:
         compensation = g.const("no_compensation", 0.0)
     if enhancer.normalized:
-        log_mean = g.op("ReduceMean", g.op("Log", g.op("Add", small, "key_delta")),
+        log_mean = g.op("ReduceMean", g.op("Log", g.op("Add", small, key_delta)),
                         axes=[2, 3], keepdims=1)
         gain = g.op("Clip", g.op("Div", g.const("key", KEY), g.op("Exp", log_mean)),
                     g.const("gain_min", GAIN_MIN), g.const("gain_max", GAIN_MAX))
