@@ -103,8 +103,7 @@ def scaled_view(small: np.ndarray, noise: np.ndarray, normalize: bool = False,
     (the frame, its ``log(x + VIEW_EPS)`` and ``log(noise + NOISE_FLOOR)``) of the frame
     scaled by ``gain``: ``scale`` (> 0) times, with ``normalize``, the :func:`exposure_gain`
     of the frame so scaled."""
-    gain = scale * (exposure_gain(small * scale if scale != 1.0 else small) if normalize
-                    else 1.0)
+    gain = scale * (exposure_gain(small * scale) if normalize else 1.0)
     if gain != 1.0:
         small, noise = small * gain, noise * gain
     view = np.stack([small, np.log(small + VIEW_EPS), np.log(noise + NOISE_FLOOR)])
