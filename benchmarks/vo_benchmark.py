@@ -355,6 +355,20 @@ def _judged(text: str) -> str | dict[str, str]:
     return pairs
 
 
+def check_judged(judged: str | dict[str, str], methods: list[str]) -> None:
+    """Before any run: the ``--judge`` method(s) must be among ``methods``' column labels
+    (a weights file: its stem), and a classical method to judge them against (an
+    :class:`HdrvoError` otherwise)."""
+    labels = method_labels(methods)
+    missing = sorted({judged} if isinstance(judged, str) else set(judged.values()))
+    missing = [m for m in missing if m not in labels]
+    if missing:
+        raise HdrvoError(f"--judge names {', '.join(missing)}, which --methods does not run")
+    if not set(CLASSICAL) & set(methods):
+        raise HdrvoError(f"--judge needs a classical method in --methods "
+                         f"({', '.join(CLASSICAL)}) to judge against")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True)
@@ -403,6 +417,8 @@ def main() -> None:
     log_to_stderr()
     started = time.monotonic()
     try:
+        if args.judge:
+            check_judged(args.judge, methods)
         for flag, given in (("--resume", args.resume), ("--update", args.update)):
             if given:
                 check_earlier_run(args.out, args.vo, flag)

@@ -97,6 +97,16 @@ def test_judge_resamples_the_runs_to_show_unsettled_rows(bench):
     assert bench.judge(results, "tone-net") == lines[:-3]  # resampling only adds lines
 
 
+def test_judge_needs_its_method_and_a_classical_one_before_any_run(bench):
+    bench.check_judged("tone-net", ["none", "tone-net"])
+    bench.check_judged({"dso": "b", "orbslam3": "a"}, ["ghe", "a", "b"])
+    bench.check_judged("mine", ["clahe", "runs/mine.npz"])  # a weights file by its stem
+    with pytest.raises(HdrvoError, match="needs a classical method"):
+        bench.check_judged("tone-net", ["tone-net", "small-cnn"])
+    with pytest.raises(HdrvoError, match="names b, which --methods does not run"):
+        bench.check_judged({"dso": "b", "orbslam3": "a"}, ["none", "a"])
+
+
 def test_resume_and_update_need_an_earlier_run(bench, tmp_path):
     """A mistyped OUT with --resume or --update is an error, not a whole new benchmark."""
     with pytest.raises(HdrvoError, match="holds no earlier run of dso, orbslam3"):
