@@ -230,6 +230,26 @@ def test_tone_export_bakes_the_profile_in(tmp_path) -> None:
     assert detail["tone-net-feature"] > 4 * detail["tone-net-direct"]
 
 
+def test_tone_export_compensates_exposure_like_the_enhancer(tmp_path) -> None:
+    """An exposure compensation a caller sets (no shipped profile has one) is in the graph."""
+    from hdrvo_cli.tone.enhancer import ToneEnhancer, tone_enhancer
+    from hdrvo_cli.tone.stream_onnx import stream_onnx
+
+    shipped = tone_enhancer("tone-net-direct")
+    enhancer = ToneEnhancer(shipped.members, shipped.card, profile="direct", adaptation=0.1)
+    path = tmp_path / "compensated.onnx"
+    path.write_bytes(stream_onnx(enhancer))
+    scale = (1.0, 1.0, 0.25, 0.25, 0.25)  # the light drops to a quarter after two frames
+    frames = [f * s for f, s in zip(_tone_frames(5, 90, 120), scale, strict=True)]
+    got, state = _tone_run(path, frames)
+    uncompensated = ToneEnhancer(shipped.members, shipped.card, profile="direct", adaptation=1.0)
+    plain = [uncompensated(frame) for frame in frames]
+    for frame, enhanced in zip(frames, got, strict=True):
+        np.testing.assert_allclose(enhanced, enhancer(frame), atol=1e-5)
+    assert np.abs(got[2] - plain[2]).max() > 1e-2  # the compensation is at work
+    assert np.abs(state[0, 4]).max() > 0.1  # and carried in the state
+
+
 def test_tone_export_of_a_weights_file(tmp_path) -> None:
     """A user's weights: exposure normalization and reflect padding go into the graph too."""
     from hdrvo_cli.tone.enhancer import ToneEnhancer

@@ -51,10 +51,11 @@ STRETCH = {"direct": 0.0, "balanced": 0.0, "feature": 0.002}
 # on a bare wall), and a frame without one strong edge leaves it too few
 MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
 # the share per frame by which the exposure compensation of a brightness change decays, per
-# profile (1: none). DSO fits one affine brightness map per frame: after a light switch the
-# direct profile first curves the frame scaled back to the brightness before it, with the
-# curves of before, and re-adapts over about 1 / ADAPTATION frames
-ADAPTATION = {"direct": 0.1, "balanced": 1.0, "feature": 1.0}
+# profile (1: none; below 1 a light switch is first curved as the frame scaled back to the
+# brightness before it, re-adapting over about 1 / adaptation frames). No profile ships with
+# it: at 0.1 DSO tracked less of held-out seeds 25-26 with the direct profile and as much of
+# the benchmark (docs/vo-experiments.md); a caller may still set it
+ADAPTATION = {"direct": 1.0, "balanced": 1.0, "feature": 1.0}
 MAX_COMPENSATION = 32.0  # the most the compensation scales a frame, up or down
 # ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
 SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change",
