@@ -360,8 +360,8 @@ def check_judged(judged: str | dict[str, str], methods: list[str]) -> None:
     (a weights file: its stem), and a classical method to judge them against (an
     :class:`HdrvoError` otherwise)."""
     labels = method_labels(methods)
-    missing = sorted({judged} if isinstance(judged, str) else set(judged.values()))
-    missing = [m for m in missing if m not in labels]
+    named = {judged} if isinstance(judged, str) else set(judged.values())
+    missing = sorted(m for m in named if m not in labels)
     if missing:
         raise HdrvoError(f"--judge names {', '.join(missing)}, which --methods does not run")
     if not set(CLASSICAL) & set(methods):
