@@ -94,7 +94,8 @@ class EnhanceReport:
     def summary(self) -> str:
         """One line for the log."""
         text = (
-            f"{self.model}: wrote {self.frames_written} frames to {self.destination} in "
+            f"{self.model}: wrote {self.frames_written} frame"
+            f"{'' if self.frames_written == 1 else 's'} to {self.destination} in "
             f"{self.seconds:.1f} s ({self.fps:.1f} fps)"
         )
         if self.frames_kept:

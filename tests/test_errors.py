@@ -86,7 +86,7 @@ def test_mixed_resolutions(frames, tmp_path):
 
 def test_output_inside_input(frames):
     _assert_error(_enhance(frames, frames / "out"), "is inside the input")
-    _assert_error(_enhance(frames, frames), "is inside the input")
+    _assert_error(_enhance(frames, frames), "is the input")
     assert not (frames / "out").exists()
 
 

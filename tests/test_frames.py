@@ -319,6 +319,35 @@ def test_resume_keeps_frames_already_written(euroc_dir, tmp_path):
     assert decisions == [True, True, False, False] and (sink.kept, sink.written) == (2, 2)
 
 
+def test_single_image_in_and_out_is_bit_exact(euroc_dir, tmp_path):
+    (image,) = copy_frames(euroc_dir, tmp_path / "in", 1)
+    with open_source(image) as source:
+        frames = list(source)
+    assert source.kind == "image" and source.count == 1 and frames[0].name == image.name
+    _copy_through(image, tmp_path / "out.png")
+    assert np.array_equal(cv2.imread(str(tmp_path / "out.png"), 0), cv2.imread(str(image), 0))
+    _copy_through(image, tmp_path / "folder")  # a name without an image extension: a folder
+    assert [p.name for p in (tmp_path / "folder").iterdir()] == [image.name]
+
+
+def test_image_output_refuses_what_one_file_cannot_hold(euroc_dir, tmp_path):
+    images = copy_frames(euroc_dir, tmp_path / "in", 2)
+    with open_source(tmp_path / "in") as source:
+        with pytest.raises(HdrvoError, match="input has 2 frames"):
+            open_sink(tmp_path / "out.png", like=source)
+    with open_source(images[0]) as source:
+        with pytest.raises(HdrvoError, match="does not match"):
+            open_sink(tmp_path / "out.png", like=source, format="jpg")
+        with pytest.raises(HdrvoError, match="cannot hold 16-bit"):
+            open_sink(tmp_path / "out.jpg", like=source, bit_depth=16)
+    frame = Frame(np.zeros((4, 4), np.float32), "a.png", 0)
+    with pytest.raises(HdrvoError, match="more than one frame"):  # a source of unknown length
+        with open_sink(tmp_path / "out.png") as sink:
+            sink.write(frame)
+            sink.write(frame)
+    assert not (tmp_path / "out.png").exists()
+
+
 def test_failed_zip_leaves_nothing_and_partials_are_cleaned(tmp_path):
     frame = Frame(np.zeros((4, 4), np.float32), "a.png", 0)
     with pytest.raises(RuntimeError):

@@ -126,10 +126,11 @@ def command(src: str, dst: str, model: str, format_: str | None, bit_depth: str,
     IN: a folder of images (png jpg tif pgm ppm bmp, natural order), a DSO folder (images/ or
     images.zip + times.txt + camera.txt), an EuRoC camera folder (data/ + data.csv, also
     under cam0/ or mav0/cam0/), an RPG/TUM folder (images/ + images.txt or rgb/ + rgb.txt), a
-    .zip, a video (mp4 avi mkv mov), a .y4m file, or - for y4m on stdin. OUT: a folder (same
-    names; mirrors a dataset layout so DSO or ORB-SLAM read it unchanged: times.txt without
-    its exposure column, no pcalib.txt/vignette.png), a .zip, a video, a .y4m file, or - for
-    y4m on stdout. 16-bit input maps to 8-bit output as round(255 v / 65535).
+    .zip, one image, a video (mp4 avi mkv mov), a .y4m file, or - for y4m on stdin. OUT: a
+    folder (same names; mirrors a dataset layout so DSO or ORB-SLAM read it unchanged:
+    times.txt without its exposure column, no pcalib.txt/vignette.png), a .zip, an image
+    (for one frame), a video, a .y4m file, or - for y4m on stdout. 16-bit input maps to 8-bit
+    output as round(255 v / 65535).
 
     \b
     Example (DSO):

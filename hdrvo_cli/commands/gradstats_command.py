@@ -66,7 +66,8 @@ def command(
 ) -> None:
     """Gradient information of each frame of IN, or IN compared with OTHER frame by frame.
 
-    IN and OTHER are image folders, videos, zips, DSO/EuRoC layouts or '-' (y4m on stdin);
+    IN and OTHER are image folders, single images, videos, zips, DSO/EuRoC layouts or '-'
+    (y4m on stdin);
     color frames are converted to gray with BT.601 luma. Intensities are on the 0-255 scale
     (16-bit input keeps fractional levels). The default metric is the paper's
     g(y) = sum over pixels of ||grad y||^2 with the 3x3 Sobel filter divided by 8 (a ramp

@@ -1,5 +1,5 @@
-"""Frame sinks: image folders, zips, video files, y4m streams (``-`` = stdout) and mirrored
-DSO/EuRoC layouts.
+"""Frame sinks: image folders, zips, single images, video files, y4m streams (``-`` = stdout)
+and mirrored DSO/EuRoC layouts.
 
 Sinks are context managers: leaving the block normally finishes the output; leaving it on an
 exception keeps only complete files (frames already renamed into a folder stay, a partial
@@ -179,6 +179,36 @@ class ZipSink(FrameSink):
         self.tmp.unlink(missing_ok=True)
 
 
+class ImageSink(FrameSink):
+    """The one frame of a single-frame input as an image file at ``path`` (its extension
+    gives the format), written atomically when the sink finishes; a second frame is an
+    error and leaves no file."""
+
+    kind = "image"
+
+    def __init__(self, path: Path, *, bit_depth: int, overwrite: bool) -> None:
+        super().__init__()
+        check_encodable(path.suffix, bit_depth)
+        _refuse_existing(path, overwrite)
+        self.path, self.bit_depth = path, bit_depth
+        self.data: bytes | None = None
+
+    def write(self, frame: Frame) -> None:
+        if self.data is not None:
+            raise HdrvoError(f"output {self.path} is one image file but the input has more "
+                             "than one frame; give a folder, .zip, video or .y4m output")
+        self.data = encode_image(frame.image, self.path.suffix, self.bit_depth)
+        self.written += 1
+
+    def close(self) -> None:
+        if self.data is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(self.path, self.data)
+
+    def abort(self) -> None:
+        self.data = None
+
+
 def _gray(frame: Frame) -> np.ndarray:
     """Video and y4m carry gray: RGB frames are converted with BT.601 luma."""
     return to_gray(frame.image)
@@ -303,7 +333,9 @@ class LayoutSink(FrameSink):
 def check_separate(src: Path, dst: Path) -> None:
     """Refuse an output that is, contains or lies inside the input."""
     s, d = src.resolve(), dst.resolve()
-    if d == s or s in d.parents:
+    if d == s:
+        raise HdrvoError(f"output {dst} is the input; choose a separate output")
+    if s in d.parents:
         raise HdrvoError(f"output {dst} is inside the input {src}; choose a separate output")
     if d in s.parents:
         raise HdrvoError(f"input {src} is inside the output {dst}; choose a separate output")
@@ -329,6 +361,20 @@ def _frame_rate(fps: float | None, like: FrameSource | None) -> float:
     return DEFAULT_FPS
 
 
+def _image_sink(path: Path, like: FrameSource | None, extension: str | None, bit_depth: int,
+                overwrite: bool, resume: bool) -> ImageSink:
+    """An :class:`ImageSink`, refusing what cannot fit one image file before any work."""
+    if resume:
+        raise HdrvoError(f"--resume needs a folder output, not an image file ({path.name})")
+    if extension and "." + extension != path.suffix.lower():
+        raise HdrvoError(f"--format {extension} does not match the output {path.name}; "
+                         "an image file's name gives its format")
+    if like is not None and like.count is not None and like.count > 1:
+        raise HdrvoError(f"output {path} is one image file but the input has {like.count} "
+                         "frames; give a folder, .zip, video or .y4m output")
+    return ImageSink(path, bit_depth=bit_depth, overwrite=overwrite)
+
+
 def open_sink(
     path: str | Path,
     *,
@@ -343,12 +389,13 @@ def open_sink(
 ) -> FrameSink:
     """Open ``path`` as a frame sink, chosen by its name.
 
-    ``-``: y4m on standard output; ``.y4m``: a y4m file; ``.mp4``/``.avi``/``.mkv``/``.mov``:
-    a gray video (``lossless``: FFV1 or x264 qp 0, else x264 crf 18); ``.zip``: images in an
-    archive; anything else: a folder of images, which mirrors ``like``'s DSO/EuRoC layout
-    when it has one. ``format`` changes the image extension (default: the input's);
-    ``bit_depth`` 8 or 16; ``fps`` sets the video/y4m rate (default: ``like``'s, else 30);
-    ``resume`` (folders only) keeps frames an earlier run wrote. ``like`` is the source the
+    ``-``: y4m on standard output; ``.y4m``: a y4m file; ``.mp4``/``.avi``/``.mkv``/``.mov``: a
+    gray video (``lossless``: FFV1 or x264 qp 0, else x264 crf 18); ``.zip``: images in an
+    archive; an image file name (``.png``, ``.jpg`` ...; not an existing folder): the one frame
+    of a single-frame input; anything else: a folder of images, which mirrors ``like``'s
+    DSO/EuRoC layout when it has one. ``format`` changes the image extension (default: the
+    input's); ``bit_depth`` 8 or 16; ``fps`` sets the video/y4m rate (default: ``like``'s, else
+    30); ``resume`` (folders only) keeps frames an earlier run wrote. ``like`` is the source the
     frames come from: it gives names, layout and rate, and the output must not overlap it.
     """
     if bit_depth not in (8, 16):
@@ -391,6 +438,8 @@ def open_sink(
         )
     if suffix == ".zip":
         return ZipSink(path, extension=extension, bit_depth=bit_depth, overwrite=overwrite)
+    if is_image_name(path.name) and not path.is_dir():
+        return _image_sink(path, like, extension, bit_depth, overwrite, resume)
     layout = like.layout if like is not None else None
     if layout is None:
         return FolderSink(

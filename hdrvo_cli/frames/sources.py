@@ -1,4 +1,5 @@
-"""Frame sources: image folders, zips of images, video files and y4m streams (``-`` = stdin).
+"""Frame sources: image folders, zips of images, single images, video files and y4m streams
+(``-`` = stdin).
 
 Every source is an iterable of :class:`Frame` that holds one decoded frame at a time.
 """
@@ -28,8 +29,8 @@ log = logging.getLogger("hdrvo")
 class FrameSource:
     """Iterable of :class:`Frame`; use as a context manager so files are closed.
 
-    Attributes: ``kind`` (``folder``, ``zip``, ``video``, ``y4m``, ``dso``, ``euroc``,
-    ``listed``), ``path`` (None for stdin), ``count`` (frames expected, None if unknown;
+    Attributes: ``kind`` (``folder``, ``zip``, ``image``, ``video``, ``y4m``, ``dso``,
+    ``euroc``, ``listed``), ``path`` (None for stdin), ``count`` (frames expected, None if unknown;
     estimated from the duration for video), ``layout`` (the dataset layout or None), ``fps``
     (None if unknown), ``skipped`` (frames passed over as unreadable with ``skip_bad``).
     """
@@ -77,6 +78,13 @@ class _FolderFiles:
         pass
 
 
+class _OneFile(_FolderFiles):
+    """A single image file, read as a sequence of one frame."""
+
+    def __init__(self, path: Path) -> None:
+        self.folder, self.names = path.parent, [path.name]
+
+
 class _ZipFiles:
     """Image entries of a zip archive; entries are named by their base name."""
 
@@ -119,7 +127,7 @@ def _fps_from(timestamps: list[float | None]) -> float | None:
 
 
 class ImageFilesSource(FrameSource):
-    """Frames from image files in a folder or zip, in natural name order.
+    """Frames from image files in a folder or zip (or one image file), in natural name order.
 
     A frame that does not decode stops the run (HdrvoError naming the file) or, with
     ``skip_bad``, is logged and skipped; a frame whose size differs from the first frame's
@@ -227,12 +235,13 @@ def open_source(
 ) -> FrameSource:
     """Open ``path`` as a frame source, chosen by what it is.
 
-    ``-``: y4m on standard input; a folder: a DSO or EuRoC layout if it is one, else the
-    images in it (png, jpg, tif, pgm, ppm, bmp); ``.zip``: images in the archive; ``.y4m``:
-    a y4m file; ``.mp4``/``.avi``/``.mkv``/``.mov``: a video. ``skip_bad`` skips image files
-    that do not decode instead of stopping; ``strict`` makes a video shorter than its
-    container announces an error, not a warning; ``timestamps`` ("check" or "ignore") is
-    what to do with a layout's timestamp file (see :mod:`hdrvo_cli.frames.layouts`).
+    ``-``: y4m on standard input; a folder: a DSO or EuRoC layout if it is one, else the images
+    in it (png, jpg, tif, pgm, ppm, bmp); ``.zip``: images in the archive; an image file: a
+    sequence of that one frame; ``.y4m``: a y4m file; ``.mp4``/``.avi``/``.mkv``/ ``.mov``: a
+    video. ``skip_bad`` skips image files that do not decode instead of stopping; ``strict``
+    makes a video shorter than its container announces an error, not a warning; ``timestamps``
+    ("check" or "ignore") is what to do with a layout's timestamp file (see
+    :mod:`hdrvo_cli.frames.layouts`).
     """
     if str(path) == "-":
         if sys.stdin.isatty():
@@ -255,8 +264,10 @@ def open_source(
         return Y4mSource(open(path, "rb"), path)
     if suffix in VIDEO_EXTENSIONS:
         return VideoSource(path, strict=strict)
+    if is_image_name(path.name):
+        return ImageFilesSource(_OneFile(path), "image", path, skip_bad=skip_bad)
     raise HdrvoError(
-        f"unsupported input {path}: give a folder of images, a .zip, a video "
+        f"unsupported input {path}: give a folder of images, an image, a .zip, a video "
         f"({', '.join(VIDEO_EXTENSIONS)}), a .y4m file or - for y4m on standard input"
     )
 
