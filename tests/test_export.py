@@ -230,24 +230,32 @@ def test_tone_export_bakes_the_profile_in(tmp_path) -> None:
     assert detail["tone-net-feature"] > 4 * detail["tone-net-direct"]
 
 
-def test_tone_export_compensates_exposure_like_the_enhancer(tmp_path) -> None:
-    """An exposure compensation a caller sets (no shipped profile has one) is in the graph."""
+@pytest.mark.parametrize("max_raise", [1.0, 32.0])
+def test_tone_export_compensates_exposure_like_the_enhancer(tmp_path, max_raise) -> None:
+    """The exposure compensation is in the graph: one way as the direct profile ships
+    (``max_raise`` 1: a brightening only) and both ways as a caller may set it."""
     from hdrvo_cli.tone.enhancer import ToneEnhancer, tone_enhancer
     from hdrvo_cli.tone.stream_onnx import stream_onnx
 
     shipped = tone_enhancer("tone-net-direct")
-    enhancer = ToneEnhancer(shipped.members, shipped.card, profile="direct", adaptation=0.1)
+    enhancer = ToneEnhancer(shipped.members, shipped.card, profile="direct",
+                            max_raise=max_raise)
+    assert enhancer.adaptation < 1.0
     path = tmp_path / "compensated.onnx"
     path.write_bytes(stream_onnx(enhancer))
-    scale = (1.0, 1.0, 0.25, 0.25, 0.25)  # the light drops to a quarter after two frames
-    frames = [f * s for f, s in zip(_tone_frames(5, 90, 120), scale, strict=True)]
-    got, state = _tone_run(path, frames)
+    # the light drops to a quarter after two frames and comes back after four
+    scale = (1.0, 1.0, 0.25, 0.25, 1.0, 1.0)
+    frames = [f * s for f, s in zip(_tone_frames(6, 90, 120), scale, strict=True)]
     uncompensated = ToneEnhancer(shipped.members, shipped.card, profile="direct", adaptation=1.0)
     plain = [uncompensated(frame) for frame in frames]
-    for frame, enhanced in zip(frames, got, strict=True):
-        np.testing.assert_allclose(enhanced, enhancer(frame), atol=1e-5)
-    assert np.abs(got[2] - plain[2]).max() > 1e-2  # the compensation is at work
-    assert np.abs(state[0, 4]).max() > 0.1  # and carried in the state
+    for count in (3, 6):  # the compensation carried in the state after the drop, the return
+        got, state = _tone_run(path, frames[:count])
+        enhancer.reset()
+        for frame, enhanced in zip(frames[:count], got, strict=True):
+            np.testing.assert_allclose(enhanced, enhancer(frame), atol=1e-5)
+        raised = count == 3 and max_raise > 1  # only two-way compensation raises the drop
+        assert (np.abs(state[0, 4]).max() > 0.1) == (raised or count == 6)
+    assert np.abs(got[4] - plain[4]).max() > 1e-2  # the return is compensated either way
 
 
 def test_tone_export_of_a_weights_file(tmp_path) -> None:

@@ -38,6 +38,7 @@ from hdrvo_cli.tone.data import CROP, collect_images, target, training_batch
 from hdrvo_cli.tone.enhancer import (
     DEFAULT_PROFILE,
     DENOISE,
+    MAX_COMPENSATION,
     PROFILES,
     SMOOTHING,
     ToneEnhancer,
@@ -442,6 +443,31 @@ def test_adaptation_compensates_a_brightness_change_and_decays():
     assert enhancer._compensation == 0.0
     with pytest.raises(HdrvoError, match="adaptation"):
         ToneEnhancer(members, adaptation=0.0)
+
+
+def test_max_raise_compensates_a_brightening_and_never_raises_a_frame():
+    """With ``max_raise`` 1 (the direct profile's) a frame that brightened is scaled back
+    down as at any ``max_raise``, and one that darkened is left as it is."""
+    members = _random_net().arrays()
+    one_way = ToneEnhancer(members, smoothing=0.5, adaptation=0.25, max_raise=1.0)
+    both = ToneEnhancer(members, smoothing=0.5, adaptation=0.25)
+    texture = np.random.default_rng(0).random((96, 128), dtype=np.float32)
+    dark = 0.05 + 0.15 * texture
+    for enhancer in (one_way, both):
+        enhancer(dark)
+        enhancer(dark * 4)  # the light comes on: compensated by both
+    assert one_way._compensation == pytest.approx(both._compensation)
+    assert one_way._compensation < -0.5
+    np.testing.assert_allclose(one_way(dark * 4), both(dark * 4), atol=1e-6)
+    for enhancer in (one_way, both):
+        enhancer.reset()
+        enhancer(dark * 4)
+        enhancer(dark)  # the light goes down: only the two-way compensation raises it
+    assert one_way._compensation == 0.0 and both._compensation > 0.5
+    assert ToneEnhancer(members, profile=None).max_raise == MAX_COMPENSATION
+    for bad in (0.5, 2 * MAX_COMPENSATION):
+        with pytest.raises(HdrvoError, match="max_raise"):
+            ToneEnhancer(members, max_raise=bad)
 
 
 def test_a_brightness_change_raises_the_new_frames_share():

@@ -52,14 +52,17 @@ STRETCH = {"direct": 0.0, "balanced": 0.0, "feature": 0.002}
 MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
 # the share per frame by which the exposure compensation of a brightness change decays, per
 # profile (1: none; below 1 a light switch is first curved as the frame scaled back to the
-# brightness before it, re-adapting over about 1 / adaptation frames). No profile ships with
-# it: at 0.1 DSO tracked less of held-out seeds 25-26 with the direct profile and as much of
-# the benchmark (docs/vo-experiments.md); a caller may still set it
-ADAPTATION = {"direct": 1.0, "balanced": 1.0, "feature": 1.0}
-MAX_COMPENSATION = 32.0  # the most the compensation scales a frame, up or down
+# brightness before it, re-adapting over about 1 / adaptation frames)
+ADAPTATION = {"direct": 0.1, "balanced": 1.0, "feature": 1.0}
+MAX_COMPENSATION = 32.0  # the most the compensation scales a frame down
+# the most the compensation scales a frame up, per profile (1: it only darkens a frame that
+# brightened). Raising a frame that darkened raises its noise with it: in both directions
+# DSO tracked less of held-out seeds 25-26 than with no compensation, darkening only more of
+# seeds 27-28 (docs/vo-experiments.md)
+MAX_RAISE = {"direct": 1.0, "balanced": MAX_COMPENSATION, "feature": MAX_COMPENSATION}
 # ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
 SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change",
-            "adaptation")
+            "adaptation", "max_raise")
 
 
 class ToneEnhancer(Enhancer):
@@ -75,8 +78,10 @@ class ToneEnhancer(Enhancer):
     ``adaptation`` (in (0, 1]; default: the profile's, :data:`ADAPTATION`) below 1 first
     compensates a change of brightness: the view and the curve see the frame scaled by a
     gain whose log takes each frame's change of the log mean brightness, negated, and
-    decays by ``adaptation`` per frame (bounded by :data:`MAX_COMPENSATION`); the
-    ``light_change`` rule then sees the compensated brightness.
+    decays by ``adaptation`` per frame (it scales a frame down by at most
+    :data:`MAX_COMPENSATION` and up by at most ``max_raise``, default: the profile's,
+    :data:`MAX_RAISE`; 1: it never raises one); the ``light_change`` rule then sees the
+    compensated brightness.
 
     ``members``: one network's parameters, or several (an ensemble of seeds), whose fresh
     grids are averaged. ``profile`` (a :data:`PROFILES` key; default ``balanced``) applies to
@@ -102,7 +107,8 @@ class ToneEnhancer(Enhancer):
                  smoothing: float | None = None, profile: str | None = None,
                  denoise: float | None = None, guided: float | None = None,
                  stretch: float | None = None, min_gradient: float | None = None,
-                 light_change: float = LIGHT_CHANGE, adaptation: float | None = None) -> None:
+                 light_change: float = LIGHT_CHANGE, adaptation: float | None = None,
+                 max_raise: float | None = None) -> None:
         if profile is not None and profile not in PROFILES:
             raise HdrvoError(f"unknown tone-net profile '{profile}'; choose one of "
                              f"{', '.join(PROFILES)}")
@@ -138,6 +144,10 @@ class ToneEnhancer(Enhancer):
         self.adaptation = ADAPTATION[self.profile] if adaptation is None else adaptation
         if not 0.0 < self.adaptation <= 1.0:
             raise HdrvoError(f"tone-net adaptation must be in (0, 1], got {self.adaptation}")
+        self.max_raise = MAX_RAISE[self.profile] if max_raise is None else max_raise
+        if not 1.0 <= self.max_raise <= MAX_COMPENSATION:
+            raise HdrvoError(f"tone-net max_raise must be in [1, {MAX_COMPENSATION:g}], got "
+                             f"{self.max_raise}")
         self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
@@ -182,9 +192,9 @@ class ToneEnhancer(Enhancer):
         log of its view's mean brightness before any gain) and return it (0 where
         :attr:`adaptation` is 1)."""
         if self.adaptation < 1.0 and self._raw is not None:
-            bound = float(np.log(MAX_COMPENSATION))
             self._compensation = float(np.clip(
-                (1.0 - self.adaptation) * (self._compensation + self._raw - raw), -bound, bound))
+                (1.0 - self.adaptation) * (self._compensation + self._raw - raw),
+                -np.log(MAX_COMPENSATION), np.log(self.max_raise)))
         self._raw = raw
         return self._compensation
 

@@ -240,15 +240,16 @@ def _state_channel(g: _Graph, channel: int) -> str:
     return g.op("ReduceMax", sliced, keepdims=0)
 
 
-def _compensation(g: _Graph, raw: str, started: str, adaptation: float) -> str:
+def _compensation(g: _Graph, raw: str, started: str, adaptation: float,
+                  max_raise: float) -> str:
     """The log of the exposure compensation for a frame whose view's mean brightness has the
     log ``raw``, as :meth:`ToneEnhancer.compensation` advances it: 0 for a fresh state."""
     before = _state_channel(g, COEFFICIENTS + 1)
     last_raw = g.op("Sub", _state_channel(g, COEFFICIENTS), before)
     change = g.op("Add", before, g.op("Sub", last_raw, raw))
-    bound = float(np.log(MAX_COMPENSATION))
     decayed = g.op("Clip", g.op("Mul", change, g.const("keep", 1.0 - adaptation)),
-                   g.const("compensation_min", -bound), g.const("compensation_max", bound))
+                   g.const("compensation_min", -float(np.log(MAX_COMPENSATION))),
+                   g.const("compensation_max", float(np.log(max_raise))))
     return g.op("Mul", started, decayed)
 
 
@@ -277,7 +278,8 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
                                 g.const("zerof", 0.0)), to=_FLOAT)
     level = g.op("Log", g.op("Add", g.op("ReduceMean", small, keepdims=0), key_delta))
     if enhancer.adaptation < 1.0:
-        compensation = _compensation(g, level, started, enhancer.adaptation)
+        compensation = _compensation(g, level, started, enhancer.adaptation,
+                                     enhancer.max_raise)
         scale = g.op("Exp", compensation)
         small, noise, frame = (g.op("Mul", v, scale) for v in (small, noise, frame))
         level = g.op("Add", level, compensation)
@@ -348,6 +350,7 @@ def io_description(enhancer: ToneEnhancer) -> dict:
         "smoothing": enhancer.smoothing,
         "light_change": enhancer.light_change,
         "adaptation": enhancer.adaptation,
+        "max_raise": enhancer.max_raise,
         "denoise_sigma": enhancer.denoise,
         "guided_strength": enhancer.guided,
         "stretch_tail": enhancer.stretch,
