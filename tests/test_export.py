@@ -232,15 +232,14 @@ def test_tone_export_bakes_the_profile_in(tmp_path) -> None:
 
 @pytest.mark.parametrize("max_raise", [1.0, 32.0])
 def test_tone_export_compensates_exposure_like_the_enhancer(tmp_path, max_raise) -> None:
-    """The exposure compensation is in the graph: one way as the direct profile ships
-    (``max_raise`` 1: a brightening only) and both ways as a caller may set it."""
+    """An exposure compensation a caller sets (no shipped profile has one) is in the graph,
+    one way (``max_raise`` 1: a brightening only) and both ways."""
     from hdrvo_cli.tone.enhancer import ToneEnhancer, tone_enhancer
     from hdrvo_cli.tone.stream_onnx import stream_onnx
 
     shipped = tone_enhancer("tone-net-direct")
-    enhancer = ToneEnhancer(shipped.members, shipped.card, profile="direct",
+    enhancer = ToneEnhancer(shipped.members, shipped.card, profile="direct", adaptation=0.1,
                             max_raise=max_raise)
-    assert enhancer.adaptation < 1.0
     path = tmp_path / "compensated.onnx"
     path.write_bytes(stream_onnx(enhancer))
     # the light drops to a quarter after two frames and comes back after four

@@ -446,7 +446,7 @@ def test_adaptation_compensates_a_brightness_change_and_decays():
 
 
 def test_max_raise_compensates_a_brightening_and_never_raises_a_frame():
-    """With ``max_raise`` 1 (the direct profile's) a frame that brightened is scaled back
+    """With ``max_raise`` 1 a frame that brightened is scaled back
     down as at any ``max_raise``, and one that darkened is left as it is."""
     members = _random_net().arrays()
     one_way = ToneEnhancer(members, smoothing=0.5, adaptation=0.25, max_raise=1.0)

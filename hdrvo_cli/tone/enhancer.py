@@ -52,14 +52,16 @@ STRETCH = {"direct": 0.0, "balanced": 0.0, "feature": 0.002}
 MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
 # the share per frame by which the exposure compensation of a brightness change decays, per
 # profile (1: none; below 1 a light switch is first curved as the frame scaled back to the
-# brightness before it, re-adapting over about 1 / adaptation frames)
-ADAPTATION = {"direct": 0.1, "balanced": 1.0, "feature": 1.0}
-MAX_COMPENSATION = 32.0  # the most the compensation scales a frame down
+# brightness before it, re-adapting over about 1 / adaptation frames). No profile ships with
+# it: both ways (0.1) DSO tracked less of held-out seeds 25-26 with the direct profile, one
+# way (max_raise 1) more of seeds 27-28 but no more of 24 earlier sets
+# (docs/vo-experiments.md); a caller may still set it
+ADAPTATION = {"direct": 1.0, "balanced": 1.0, "feature": 1.0}
+MAX_COMPENSATION = 32.0  # the most the compensation scales a frame down, and by default up
 # the most the compensation scales a frame up, per profile (1: it only darkens a frame that
-# brightened). Raising a frame that darkened raises its noise with it: in both directions
-# DSO tracked less of held-out seeds 25-26 than with no compensation, darkening only more of
-# seeds 27-28 (docs/vo-experiments.md)
-MAX_RAISE = {"direct": 1.0, "balanced": MAX_COMPENSATION, "feature": MAX_COMPENSATION}
+# brightened, and never raises a darker frame's noise)
+MAX_RAISE = {"direct": MAX_COMPENSATION, "balanced": MAX_COMPENSATION,
+             "feature": MAX_COMPENSATION}
 # ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
 SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change",
             "adaptation", "max_raise")
