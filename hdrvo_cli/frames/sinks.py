@@ -362,10 +362,8 @@ def _frame_rate(fps: float | None, like: FrameSource | None) -> float:
 
 
 def _image_sink(path: Path, like: FrameSource | None, extension: str | None, bit_depth: int,
-                overwrite: bool, resume: bool) -> ImageSink:
+                overwrite: bool) -> ImageSink:
     """An :class:`ImageSink`, refusing what cannot fit one image file before any work."""
-    if resume:
-        raise HdrvoError(f"--resume needs a folder output, not an image file ({path.name})")
     if extension and "." + extension != path.suffix.lower():
         raise HdrvoError(f"--format {extension} does not match the output {path.name}; "
                          "an image file's name gives its format")
@@ -418,7 +416,8 @@ def open_sink(
     if like is not None and like.path is not None:
         check_separate(like.path, path)
     suffix = path.suffix.lower()
-    if resume and (suffix in (".y4m", ".zip") + VIDEO_EXTENSIONS):
+    one_image = is_image_name(path.name) and not path.is_dir()
+    if resume and (one_image or suffix in (".y4m", ".zip") + VIDEO_EXTENSIONS):
         raise HdrvoError(f"--resume needs a folder output, not a {suffix} file")
     if suffix == ".y4m":
         return Y4mSink(
@@ -438,8 +437,8 @@ def open_sink(
         )
     if suffix == ".zip":
         return ZipSink(path, extension=extension, bit_depth=bit_depth, overwrite=overwrite)
-    if is_image_name(path.name) and not path.is_dir():
-        return _image_sink(path, like, extension, bit_depth, overwrite, resume)
+    if one_image:
+        return _image_sink(path, like, extension, bit_depth, overwrite)
     layout = like.layout if like is not None else None
     if layout is None:
         return FolderSink(

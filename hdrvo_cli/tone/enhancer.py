@@ -58,10 +58,6 @@ MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
 # (docs/vo-experiments.md); a caller may still set it
 ADAPTATION = {"direct": 1.0, "balanced": 1.0, "feature": 1.0}
 MAX_COMPENSATION = 32.0  # the most the compensation scales a frame down, and by default up
-# the most the compensation scales a frame up, per profile (1: it only darkens a frame that
-# brightened, and never raises a darker frame's noise)
-MAX_RAISE = {"direct": MAX_COMPENSATION, "balanced": MAX_COMPENSATION,
-             "feature": MAX_COMPENSATION}
 # ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
 SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change",
             "adaptation", "max_raise")
@@ -81,9 +77,9 @@ class ToneEnhancer(Enhancer):
     compensates a change of brightness: the view and the curve see the frame scaled by a
     gain whose log takes each frame's change of the log mean brightness, negated, and
     decays by ``adaptation`` per frame (it scales a frame down by at most
-    :data:`MAX_COMPENSATION` and up by at most ``max_raise``, default: the profile's,
-    :data:`MAX_RAISE`; 1: it never raises one); the ``light_change`` rule then sees the
-    compensated brightness.
+    :data:`MAX_COMPENSATION` and up by at most ``max_raise``, in [1, MAX_COMPENSATION]; 1:
+    it only scales back a frame that brightened, never raising a darker frame's noise); the
+    ``light_change`` rule then sees the compensated brightness.
 
     ``members``: one network's parameters, or several (an ensemble of seeds), whose fresh
     grids are averaged. ``profile`` (a :data:`PROFILES` key; default ``balanced``) applies to
@@ -110,7 +106,7 @@ class ToneEnhancer(Enhancer):
                  denoise: float | None = None, guided: float | None = None,
                  stretch: float | None = None, min_gradient: float | None = None,
                  light_change: float = LIGHT_CHANGE, adaptation: float | None = None,
-                 max_raise: float | None = None) -> None:
+                 max_raise: float = MAX_COMPENSATION) -> None:
         if profile is not None and profile not in PROFILES:
             raise HdrvoError(f"unknown tone-net profile '{profile}'; choose one of "
                              f"{', '.join(PROFILES)}")
@@ -146,7 +142,7 @@ class ToneEnhancer(Enhancer):
         self.adaptation = ADAPTATION[self.profile] if adaptation is None else adaptation
         if not 0.0 < self.adaptation <= 1.0:
             raise HdrvoError(f"tone-net adaptation must be in (0, 1], got {self.adaptation}")
-        self.max_raise = MAX_RAISE[self.profile] if max_raise is None else max_raise
+        self.max_raise = max_raise
         if not 1.0 <= self.max_raise <= MAX_COMPENSATION:
             raise HdrvoError(f"tone-net max_raise must be in [1, {MAX_COMPENSATION:g}], got "
                              f"{self.max_raise}")
