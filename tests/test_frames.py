@@ -330,6 +330,14 @@ def test_single_image_in_and_out_is_bit_exact(euroc_dir, tmp_path):
     assert [p.name for p in (tmp_path / "folder").iterdir()] == [image.name]
 
 
+@pytest.mark.parametrize("name", ["out.mp4", "out.y4m", "-"])
+def test_format_is_refused_for_a_stream_output(tmp_path, name):
+    path = name if name == "-" else tmp_path / name
+    with pytest.raises(HdrvoError, match="video or y4m stream"):
+        open_sink(path, format="png")
+    assert not (tmp_path / name).exists()
+
+
 def test_image_output_refuses_what_one_file_cannot_hold(euroc_dir, tmp_path):
     images = copy_frames(euroc_dir, tmp_path / "in", 2)
     with open_source(tmp_path / "in") as source:

@@ -68,7 +68,8 @@ from .params import device_option
     "format_",
     type=click.Choice(FORMATS),
     default=None,
-    help="Image format of folder/zip output [default: the input's extension].",
+    help="Image format of folder/zip output (not for video or y4m) [default: the input's "
+    "extension].",
 )
 @click.option(
     "--bit-depth",

@@ -392,7 +392,7 @@ def open_sink(
     archive; an image file name (``.png``, ``.jpg`` ...; not an existing folder): the one frame
     of a single-frame input; anything else: a folder of images, which mirrors ``like``'s
     DSO/EuRoC layout when it has one. ``format`` changes the image extension (default: the
-    input's); ``bit_depth`` 8 or 16; ``fps`` sets the video/y4m rate (default: ``like``'s, else
+    input's; refused for a video or y4m output); ``bit_depth`` 8 or 16; ``fps`` sets the video/y4m rate (default: ``like``'s, else
     30); ``resume`` (folders only) keeps frames an earlier run wrote. ``like`` is the source the
     frames come from: it gives names, layout and rate, and the output must not overlap it.
     """
@@ -400,6 +400,9 @@ def open_sink(
         raise HdrvoError(f"bit depth must be 8 or 16, not {bit_depth}")
     extension = _extension(format)
     if extension:
+        if str(path) == "-" or Path(path).suffix.lower() in (".y4m", *VIDEO_EXTENSIONS):
+            raise HdrvoError(f"--format {extension} sets the images of a folder, .zip or image "
+                             f"output; {path} is a video or y4m stream")
         check_encodable("." + extension, bit_depth)
     if str(path) == "-":
         if resume:
