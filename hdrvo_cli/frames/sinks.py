@@ -392,9 +392,10 @@ def open_sink(
     archive; an image file name (``.png``, ``.jpg`` ...; not an existing folder): the one frame
     of a single-frame input; anything else: a folder of images, which mirrors ``like``'s
     DSO/EuRoC layout when it has one. ``format`` changes the image extension (default: the
-    input's; refused for a video or y4m output); ``bit_depth`` 8 or 16; ``fps`` sets the video/y4m rate (default: ``like``'s, else
-    30); ``resume`` (folders only) keeps frames an earlier run wrote. ``like`` is the source the
-    frames come from: it gives names, layout and rate, and the output must not overlap it.
+    input's; refused for a video or y4m output); ``bit_depth`` 8 or 16; ``fps`` sets the
+    video/y4m rate (default: ``like``'s, else 30); ``resume`` (folders only) keeps frames an
+    earlier run wrote. ``like`` is the source the frames come from: it gives names, layout and
+    rate, and the output must not overlap it.
     """
     if bit_depth not in (8, 16):
         raise HdrvoError(f"bit depth must be 8 or 16, not {bit_depth}")
