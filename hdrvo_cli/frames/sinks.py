@@ -402,8 +402,9 @@ def open_sink(
     extension = _extension(format)
     if extension:
         if str(path) == "-" or Path(path).suffix.lower() in (".y4m", *VIDEO_EXTENSIONS):
+            name = "standard output" if str(path) == "-" else path
             raise HdrvoError(f"--format {extension} sets the images of a folder, .zip or image "
-                             f"output; {path} is a video or y4m stream")
+                             f"output; {name} is a video or y4m stream")
         check_encodable("." + extension, bit_depth)
     if str(path) == "-":
         if resume:
