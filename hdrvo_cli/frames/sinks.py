@@ -400,13 +400,16 @@ def open_sink(
     if bit_depth not in (8, 16):
         raise HdrvoError(f"bit depth must be 8 or 16, not {bit_depth}")
     extension = _extension(format)
+    stdout = str(path) == "-"
+    suffix = "" if stdout else Path(path).suffix.lower()
+    stream = stdout or suffix in (".y4m", *VIDEO_EXTENSIONS)
     if extension:
-        if str(path) == "-" or Path(path).suffix.lower() in (".y4m", *VIDEO_EXTENSIONS):
-            name = "standard output" if str(path) == "-" else path
+        if stream:
+            name = "standard output" if stdout else path
             raise HdrvoError(f"--format {extension} sets the images of a folder, .zip or image "
                              f"output; {name} is a video or y4m stream")
         check_encodable("." + extension, bit_depth)
-    if str(path) == "-":
+    if stdout:
         if resume:
             raise HdrvoError("--resume needs a folder output")
         if sys.stdout.isatty():
@@ -420,9 +423,8 @@ def open_sink(
     path = Path(path)
     if like is not None and like.path is not None:
         check_separate(like.path, path)
-    suffix = path.suffix.lower()
     one_image = is_image_name(path.name) and not path.is_dir()
-    if resume and (one_image or suffix in (".y4m", ".zip") + VIDEO_EXTENSIONS):
+    if resume and (one_image or stream or suffix == ".zip"):
         raise HdrvoError(f"--resume needs a folder output, not a {suffix} file")
     if suffix == ".y4m":
         return Y4mSink(
