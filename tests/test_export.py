@@ -219,6 +219,27 @@ def test_tone_export_raises_flat_frames_like_the_enhancer(tmp_path) -> None:
         assert enhanced.std() > 1.2 * curved.std()
 
 
+def test_tone_export_equalizes_clipped_frames_like_the_enhancer(tmp_path) -> None:
+    """The direct profile's G-HE of frames a light has clipped is in the graph. The graph's
+    curved frame differs from the enhancer's by ~1e-6, which moves a pixel on a rounding
+    boundary to the next 8-bit level before the equalization: a handful of pixels may be one
+    table step apart, every other one within 1e-5."""
+    from hdrvo_cli.tone.enhancer import tone_enhancer
+
+    export_model("tone-net-direct", tmp_path / "direct.onnx", check=False)
+    frames = [f * 0.6 for f in _tone_frames(4, 96, 128)]
+    for frame, rows in zip(frames, (0, 30, 50, 70), strict=True):
+        frame[:rows] = 1.0  # 0, 31, 52 and 73 % of the frame clipped
+    enhancer, plain = tone_enhancer("tone-net-direct"), tone_enhancer("tone-net-direct")
+    plain.equalize = 0.0
+    got = _tone_run(tmp_path / "direct.onnx", frames)[0]
+    for k, (frame, enhanced) in enumerate(zip(frames, got, strict=True)):
+        expected, curved = enhancer(frame), plain(frame)
+        off = np.abs(enhanced - expected) > 1e-5
+        assert off.mean() < 1e-3 and np.abs(enhanced - expected).max() < 0.1
+        assert (np.abs(expected - curved).mean() > 0.01) == (k > 0)  # G-HE where clipped
+
+
 def test_tone_export_bakes_the_profile_in(tmp_path) -> None:
     frames = _tone_frames(1, 60, 80)
     outputs = {}

@@ -130,7 +130,7 @@ def test_inference_matches_the_torch_model_with_profiles(profile):
     np.testing.assert_allclose(enhancer.grid(image), grid[0].numpy(), atol=2e-5)
     enhancer.reset()
     # the profile's output maps (the feature profile's stretch) come after the network
-    expected = enhancer.finished(y_torch[0, 0].numpy())
+    expected = enhancer.finished(y_torch[0, 0].numpy(), image)
     np.testing.assert_allclose(enhancer(image), expected, atol=2e-5)
 
 

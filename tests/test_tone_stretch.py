@@ -1,5 +1,6 @@
 """tone-net's output contrast maps (the feature profile's stretch, the direct profile's gain
-for flat frames) against references, and where each applies."""
+for flat frames and its equalization of clipped frames) against references, and where each
+applies."""
 
 from __future__ import annotations
 
@@ -7,13 +8,17 @@ import cv2
 import numpy as np
 import pytest
 
+from hdrvo_cli.enhancers.registry import create_enhancer
 from hdrvo_cli.errors import HdrvoError
-from hdrvo_cli.tone.enhancer import MIN_GRADIENT, STRETCH, ToneEnhancer
+from hdrvo_cli.tone.enhancer import EQUALIZE, MIN_GRADIENT, STRETCH, ToneEnhancer
 from hdrvo_cli.tone.stretch import (
+    EQUALIZE_SPAN,
     MAX_GAIN,
     MIN_SPAN,
     STEP,
     STRONG,
+    clip_equalize,
+    clipped_share,
     contrast_stretch,
     flat_gain,
     strong_gradient,
@@ -119,3 +124,39 @@ def test_only_the_direct_profile_raises_flat_frames():
     assert direct.settings()["min_gradient"] == MIN_GRADIENT["direct"]
     with pytest.raises(HdrvoError, match="min_gradient"):
         ToneEnhancer(net.arrays(), profile="direct", min_gradient=-1)
+
+
+def _lit_room(shape: tuple[int, int], clipped: float) -> np.ndarray:
+    """A textured frame with the top ``clipped`` share of its rows at white (a light come on)."""
+    rng = np.random.default_rng(11)
+    frame = cv2.resize(rng.random((12, 16), dtype=np.float32), shape[::-1]) * 0.5 + 0.3
+    frame[:round(clipped * shape[0])] = 1.0
+    return (np.round(frame * 255) / 255).astype(np.float32)
+
+
+def test_clip_equalize_blends_towards_ghe_by_the_clipped_share():
+    frame = _lit_room((120, 160), 0.5)
+    assert clipped_share(frame) == pytest.approx(0.5)
+    image = np.clip(frame * 0.6 + 0.1, 0, 1).astype(np.float32)  # a curved frame
+    ghe = create_enhancer("ghe")(image)  # the classical G-HE, as -m ghe runs it
+    assert clip_equalize(image, 0.05, 0.1) is image  # below the start: untouched
+    np.testing.assert_allclose(clip_equalize(image, 0.1 + EQUALIZE_SPAN, 0.1), ghe, atol=1e-6)
+    half = clip_equalize(image, 0.1 + EQUALIZE_SPAN / 2, 0.1)
+    assert half.dtype == np.float32
+    np.testing.assert_allclose(half, (image + ghe) / 2, atol=1e-6)
+
+
+def test_only_the_direct_profile_equalizes_clipped_frames():
+    from test_tone import _random_net
+
+    net = _random_net(profiles=True)
+    assert EQUALIZE["direct"] > 0 == EQUALIZE["balanced"] == EQUALIZE["feature"]
+    direct = ToneEnhancer(net.arrays(), profile="direct")
+    plain = ToneEnhancer(net.arrays(), profile="direct", equalize=0)
+    lit = _lit_room((96, 128), 0.6)
+    np.testing.assert_allclose(direct(lit), create_enhancer("ghe")(plain(lit)), atol=1e-6)
+    unlit = _lit_room((96, 128), 0.0)
+    np.testing.assert_array_equal(direct(unlit), plain(unlit))  # nothing clipped: no G-HE
+    assert direct.settings()["equalize"] == EQUALIZE["direct"]
+    with pytest.raises(HdrvoError, match="equalize"):
+        ToneEnhancer(net.arrays(), profile="direct", equalize=1.5)

@@ -24,7 +24,7 @@ from .curve import (
 )
 from .denoise import gaussian_denoise, guided_denoise
 from .forward import ToneForward
-from .stretch import contrast_stretch, flat_gain
+from .stretch import clip_equalize, clipped_share, contrast_stretch, flat_gain
 from .weights import exposure_normalized, load_members, paddings
 
 NAME = "tone-net"
@@ -50,6 +50,11 @@ STRETCH = {"direct": 0.0, "balanced": 0.0, "feature": 0.002}
 # profile: DSO selects pixels 7 gray levels above their block's median gradient (near 1 level
 # on a bare wall), and a frame without one strong edge leaves it too few
 MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
+# the share of clipped pixels in the input frame from which the output is blended towards its
+# G-HE (stretch.clip_equalize), per profile (0: never): where a light comes on and clips most
+# of the frame, DSO kept tracking after G-HE and lost the curved frame
+# (docs/vo-experiments.md)
+EQUALIZE = {"direct": 0.1, "balanced": 0.0, "feature": 0.0}
 # the share per frame by which the exposure compensation of a brightness change decays, per
 # profile (1: none; below 1 a light switch is first curved as the frame scaled back to the
 # brightness before it, re-adapting over about 1 / adaptation frames). No profile ships with
@@ -59,8 +64,8 @@ MIN_GRADIENT = {"direct": 8.0 / 255.0, "balanced": 0.0, "feature": 0.0}
 ADAPTATION = {"direct": 1.0, "balanced": 1.0, "feature": 1.0}
 MAX_COMPENSATION = 32.0  # the most the compensation scales a frame down, and by default up
 # ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
-SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "light_change",
-            "adaptation", "max_raise")
+SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "equalize",
+            "light_change", "adaptation", "max_raise")
 
 
 class ToneEnhancer(Enhancer):
@@ -94,7 +99,10 @@ class ToneEnhancer(Enhancer):
     clipped at each end by a linear stretch of the output (:func:`stretch.contrast_stretch`;
     0: none; default: the profile's, :data:`STRETCH`); ``min_gradient``: the strong gradient
     below which the output's contrast is raised (:func:`stretch.flat_gain`; 0: never;
-    default: the profile's, :data:`MIN_GRADIENT`).
+    default: the profile's, :data:`MIN_GRADIENT`); ``equalize``: the share of clipped
+    pixels in the input frame from which the output is blended towards its global histogram
+    equalization (:func:`stretch.clip_equalize`; 0: never; default: the profile's,
+    :data:`EQUALIZE`).
     """
 
     name = NAME
@@ -105,8 +113,8 @@ class ToneEnhancer(Enhancer):
                  smoothing: float | None = None, profile: str | None = None,
                  denoise: float | None = None, guided: float | None = None,
                  stretch: float | None = None, min_gradient: float | None = None,
-                 light_change: float = LIGHT_CHANGE, adaptation: float | None = None,
-                 max_raise: float = MAX_COMPENSATION) -> None:
+                 equalize: float | None = None, light_change: float = LIGHT_CHANGE,
+                 adaptation: float | None = None, max_raise: float = MAX_COMPENSATION) -> None:
         if profile is not None and profile not in PROFILES:
             raise HdrvoError(f"unknown tone-net profile '{profile}'; choose one of "
                              f"{', '.join(PROFILES)}")
@@ -133,6 +141,9 @@ class ToneEnhancer(Enhancer):
         self.guided = GUIDED[self.profile] if guided is None else guided
         self.stretch = STRETCH[self.profile] if stretch is None else stretch
         self.min_gradient = MIN_GRADIENT[self.profile] if min_gradient is None else min_gradient
+        self.equalize = EQUALIZE[self.profile] if equalize is None else equalize
+        if not 0.0 <= self.equalize < 1.0:
+            raise HdrvoError(f"tone-net equalize must be in [0, 1), got {self.equalize}")
         if min(self.denoise, self.guided, self.min_gradient) < 0 or light_change <= 0:
             raise HdrvoError("tone-net denoise, guided and min_gradient must be >= 0 and "
                              "light_change > 0")
@@ -228,13 +239,17 @@ class ToneEnhancer(Enhancer):
         """``noise`` as for :meth:`prefiltered`."""
         if image.ndim != 2:
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
-        return self.finished(apply_curve(*self._step(image, noise)))
+        return self.finished(apply_curve(*self._step(image, noise)), image)
 
-    def finished(self, curved: np.ndarray) -> np.ndarray:
+    def finished(self, curved: np.ndarray, image: np.ndarray) -> np.ndarray:
         """The curved frame ``(H, W)`` float32 [0, 1] after the profile's output maps: the
-        gain for flat frames (:attr:`min_gradient`), then the stretch (:attr:`stretch`)."""
+        gain for flat frames (:attr:`min_gradient`), the equalization of clipped frames
+        (:attr:`equalize`, by the clipped share of ``image``, the input frame), then the
+        stretch (:attr:`stretch`)."""
         if self.min_gradient:
             curved = flat_gain(curved, self.min_gradient)
+        if self.equalize:
+            curved = clip_equalize(curved, clipped_share(image), self.equalize)
         return contrast_stretch(curved, self.stretch) if self.stretch else curved
 
 

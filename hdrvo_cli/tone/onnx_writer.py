@@ -89,8 +89,9 @@ def _value_info(name: str, shape: Sequence[int | str]) -> bytes:
 
 def model_bytes(nodes: Sequence[Node], initializers: dict[str, np.ndarray],
                 inputs: dict[str, Sequence[int | str]], outputs: dict[str, Sequence[int | str]],
-                name: str = "graph", metadata: dict[str, str] | None = None) -> bytes:
-    """A serialized ONNX ``ModelProto`` (IR 8, default opset 13) of ``nodes`` in order, with
+                name: str = "graph", metadata: dict[str, str] | None = None,
+                opset: int = OPSET) -> bytes:
+    """A serialized ONNX ``ModelProto`` (IR 8, default opset ``opset``) of ``nodes`` in order, with
     ``initializers`` (float32 or int64 arrays), float32 ``inputs`` / ``outputs`` of the given
     shapes (an ``int`` per fixed dimension, a name per dynamic one) and ``metadata`` as the
     model's ``metadata_props``."""
@@ -98,8 +99,8 @@ def model_bytes(nodes: Sequence[Node], initializers: dict[str, np.ndarray],
              + b"".join(_bytes(5, _tensor(k, v)) for k, v in initializers.items())
              + b"".join(_bytes(11, _value_info(k, v)) for k, v in inputs.items())
              + b"".join(_bytes(12, _value_info(k, v)) for k, v in outputs.items()))
-    opset = _bytes(1, "") + _int(2, OPSET)
+    opset_import = _bytes(1, "") + _int(2, opset)
     props = b"".join(_bytes(14, _bytes(1, k) + _bytes(2, v)) for k, v in (metadata or {}).items())
-    return (_int(1, IR_VERSION) + _bytes(2, "hdrvo") + _bytes(7, graph) + _bytes(8, opset)
+    return (_int(1, IR_VERSION) + _bytes(2, "hdrvo") + _bytes(7, graph) + _bytes(8, opset_import)
             + props)
 

@@ -5,7 +5,8 @@ One call of the graph is one call of :class:`hdrvo_cli.tone.enhancer.ToneEnhance
 noise tolerance where the weights have them), every member's network, the bounded and
 averaged coefficient grid, the running average over frames, and the tone curve at full
 resolution, after the profile's denoising pre-filters and before its output contrast maps
-(:mod:`hdrvo_cli.tone.stretch`: the stretch, the gain for flat frames) where it has them.
+(:mod:`hdrvo_cli.tone.stretch`: the stretch, the gain for flat frames, the equalization of
+clipped frames) where it has them.
 Inputs and outputs:
 
 - ``image``: ``(1, 1, H, W)`` float32 gray in [0, 1], ``H >= LOW_H``, ``W >= LOW_W``;
@@ -18,8 +19,9 @@ Inputs and outputs:
 The area downsampling is exact for any ``H, W`` (as OpenCV's ``INTER_AREA``), and so is the
 bilinear upsampling of the grid (as ``INTER_LINEAR``): each is two matrix products with
 weights built in the graph from the frame's size (faster in onnxruntime than its Resize).
-Written with :mod:`hdrvo_cli.tone.onnx_writer` (ONNX opset 13), so it needs neither torch
-nor the onnx package.
+Written with :mod:`hdrvo_cli.tone.onnx_writer` (ONNX opset 16, for ``ScatterElements``'
+sums in the histogram of the equalization of clipped frames), so it needs neither torch nor
+the onnx package.
 """
 
 from __future__ import annotations
@@ -46,9 +48,11 @@ from .curve import (
 from .enhancer import MAX_COMPENSATION, PROFILES, ToneEnhancer
 from .forward import GRID_H, GRID_W, member_nodes
 from .onnx_writer import Node, model_bytes
-from .stretch import MAX_GAIN, MIN_SPAN, PARTS, STEP, STRONG
+from .stretch import CLIPPED, EQUALIZE_SPAN, MAX_GAIN, MIN_SPAN, PARTS, STEP, STRONG
 
-_FLOAT = 1  # TensorProto.FLOAT, for Cast
+_FLOAT, _INT64 = 1, 7  # TensorProto.FLOAT and INT64, for Cast
+OPSET = 16  # ScatterElements with reduction="add" (the equalization's histogram)
+LEVELS = 256  # 8-bit gray levels, as cv2.equalizeHist sees a frame
 # the running grid, the log of the last frame's mean brightness (as the curves saw it) and the
 # log of the exposure compensation, in and out
 STATE_SHAPE = (1, COEFFICIENTS + 2, GRID_H, GRID_W)
@@ -216,6 +220,36 @@ def _flat_gain(g: _Graph, image: str, min_gradient: float) -> str:
     return g.op("Clip", raised, g.const("zerof", 0.0), "onef")
 
 
+def _clip_equalize(g: _Graph, image: str, frame: str, start: float) -> str:
+    """``image`` blended towards its G-HE by the clipped share of ``frame`` (the input), as
+    :func:`stretch.clip_equalize` does: the 8-bit levels (rounded half to even), their
+    histogram, OpenCV's equalization table (0 at the lowest level present, its count off
+    the cumulative sum, scaled to 255 and rounded; a one-level frame keeps its level)."""
+    clipped = g.op("ReduceMean", g.op("Cast", g.op("GreaterOrEqual", frame,
+                                                   g.const("clipped", CLIPPED)), to=_FLOAT),
+                   keepdims=0)
+    weight = g.op("Clip", g.op("Div", g.op("Sub", clipped, g.const("equalize_start", start)),
+                               g.const("equalize_span", EQUALIZE_SPAN)), "zerof", "onef")
+    peak = g.const("peak", 255.0)
+    levels = g.op("Reshape", g.op("Clip", g.op("Round", g.op("Mul", image, peak)), "zerof", peak),
+                  g.const("flat", [-1]))
+    index = g.op("Cast", levels, to=_INT64)
+    ones = g.op("Expand", g.const("one_count", [1.0]), g.op("Shape", index))
+    hist = g.op("ScatterElements", g.const("empty_bins", np.zeros(LEVELS, np.float32)), index,
+                ones, axis=0, reduction="add")
+    cdf = g.op("CumSum", hist, g.const("axis0", 0))
+    total = g.op("ReduceSum", hist, keepdims=0)
+    lowest = g.op("Gather", cdf, g.op("ReduceMin", index, keepdims=0), axis=0)
+    scale = g.op("Div", peak, g.op("Sub", total, lowest))
+    table = g.op("Clip", g.op("Round", g.op("Mul", g.op("Sub", cdf, lowest), scale)), "zerof",
+                 peak)
+    one_level = g.op("Equal", total, lowest)
+    mapped = g.op("Where", one_level, levels, g.op("Gather", table, index, axis=0))
+    equalized = g.op("Div", g.op("Reshape", mapped, g.op("Shape", image)), peak)
+    return g.op("Add", g.op("Mul", g.op("Sub", "onef", weight), image),
+                g.op("Mul", weight, equalized))
+
+
 def _bounded_mean(g: _Graph, raw: str, members: int) -> str:
     """``(1, 3 K, h, w)`` raw heads -> ``(1, 3, h, w)``: each member's ``gamma`` and ``eps``
     bounded by sigmoids (as :func:`curve.bound_coefficients`), then the members' mean."""
@@ -324,6 +358,8 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     enhanced = g.op("Sigmoid", curve)
     if enhancer.min_gradient:
         enhanced = _flat_gain(g, enhanced, enhancer.min_gradient)
+    if enhancer.equalize:
+        enhanced = _clip_equalize(g, enhanced, "image", enhancer.equalize)
     if enhancer.stretch:
         enhanced = _contrast_stretch(g, enhanced, enhancer.stretch)
     g.op("Identity", enhanced, out="enhanced")
@@ -331,7 +367,7 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     return model_bytes(g.nodes, g.initializers,
                        {"image": frame_shape, "state": STATE_SHAPE},
                        {"enhanced": frame_shape, "state_out": STATE_SHAPE},
-                       enhancer.name, metadata)
+                       enhancer.name, metadata, OPSET)
 
 
 def io_description(enhancer: ToneEnhancer) -> dict:
@@ -355,5 +391,6 @@ def io_description(enhancer: ToneEnhancer) -> dict:
         "guided_strength": enhancer.guided,
         "stretch_tail": enhancer.stretch,
         "min_gradient": enhancer.min_gradient,
+        "equalize_clipped": enhancer.equalize,
         "members": len(enhancer.members),
     }

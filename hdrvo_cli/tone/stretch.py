@@ -14,17 +14,28 @@ Both serve a VO that compares gray levels against fixed thresholds.
   almost none. Where the frame's :func:`strong_gradient` is below ``min_gradient``, its
   contrast about its mean is multiplied up to :data:`MAX_GAIN`: one affine map per frame,
   which DSO's brightness model absorbs.
+- :func:`clip_equalize` (direct VO): where a light comes on and most of the frame clips at
+  white, the curves map the clipped area to mid-gray and compress what is left of the
+  scene; global histogram equalization (G-HE) spreads that rest over the range below the
+  clipped mass, which keeps DSO through the switch. The curved frame is blended towards its
+  G-HE by the frame's :func:`clipped_share`: not at all up to ``start``, wholly from
+  ``start + EQUALIZE_SPAN``.
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
+
+from ..imageconv import to_float, to_uint
 
 STEP = 4  # the sample's stride in both directions
 PARTS = 1_000_000  # tail shares are counted in parts per million
 MIN_SPAN = 1e-3  # a frame whose ends are closer than this is left as it is
 MAX_GAIN = 2.0  # the most contrast gain that flat_gain gives
 STRONG = 0.01  # strong_gradient: the share of the sampled gradients at or above it
+CLIPPED = 253.5 / 255.0  # clipped_share: a pixel at 254 or 255 of 255 is clipped
+EQUALIZE_SPAN = 0.3  # clip_equalize: the rise of the clipped share from no G-HE to all of it
 
 
 def tail_rank(samples: int, tail: float) -> int:
@@ -72,3 +83,21 @@ def flat_gain(image: np.ndarray, min_gradient: float) -> np.ndarray:
     out = (image - mean) * np.float32(gain)
     out += mean
     return np.clip(out, 0.0, 1.0, out=out)
+
+
+def clipped_share(image: np.ndarray) -> float:
+    """The share of ``image``'s pixels (``(H, W)`` float32 [0, 1]) at or above
+    :data:`CLIPPED`."""
+    return float(np.count_nonzero(image >= CLIPPED)) / max(image.size, 1)
+
+
+def clip_equalize(image: np.ndarray, clipped: float, start: float) -> np.ndarray:
+    """``image`` ``(H, W)`` float32 [0, 1] blended towards its global histogram
+    equalization (``cv2.equalizeHist`` of its 8-bit copy, as ``-m ghe``) with the weight
+    ``(clipped - start) / EQUALIZE_SPAN`` clipped to [0, 1] (``clipped``: the input frame's
+    :func:`clipped_share`); ``image`` itself where the weight is 0."""
+    weight = min(max((clipped - start) / EQUALIZE_SPAN, 0.0), 1.0)
+    if weight == 0.0:
+        return image
+    equalized = to_float(cv2.equalizeHist(to_uint(image, 8)))
+    return ((1.0 - weight) * image + weight * equalized).astype(np.float32)
