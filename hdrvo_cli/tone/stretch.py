@@ -100,4 +100,4 @@ def clip_equalize(image: np.ndarray, clipped: float, start: float) -> np.ndarray
     if weight == 0.0:
         return image
     equalized = to_float(cv2.equalizeHist(to_uint(image, 8)))
-    return ((1.0 - weight) * image + weight * equalized).astype(np.float32)
+    return cv2.addWeighted(image, 1.0 - weight, equalized, weight, 0.0)  # one pass
