@@ -1,6 +1,6 @@
 """tone-net's global contrast maps after the curve: ``(H, W)`` float32 [0, 1] in and out.
 
-Both serve a VO that compares gray levels against fixed thresholds.
+The first two serve a VO that compares gray levels against fixed thresholds.
 
 - :func:`contrast_stretch` (feature VO): a frame's tone curves keep its mid-tones at
   mid-gray and leave the output's range short of [0, 1]; a FAST corner test compares gray
