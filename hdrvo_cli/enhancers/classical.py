@@ -23,6 +23,13 @@ def gray_frame(image: np.ndarray) -> np.ndarray:
     return np.asarray(image, dtype=np.float32)
 
 
+def global_equalization(image: np.ndarray) -> np.ndarray:
+    """``(H, W)`` float32 [0, 1] -> the same after ``cv2.equalizeHist`` of its 8-bit copy
+    (256 levels), float32 [0, 1]: G-HE, as ``ghe`` and the direct profile's equalization of
+    clipped frames apply it."""
+    return to_float(cv2.equalizeHist(to_uint(image, 8)))
+
+
 class Passthrough(Enhancer):
     """``none``: the frame unchanged (the paper's "original" baseline)."""
 
@@ -55,7 +62,7 @@ class GlobalHE(Enhancer):
     name = "ghe"
 
     def __call__(self, image: np.ndarray) -> np.ndarray:
-        return to_float(cv2.equalizeHist(to_uint(gray_frame(image), 8)))
+        return global_equalization(gray_frame(image))
 
 
 class Clahe(Enhancer):

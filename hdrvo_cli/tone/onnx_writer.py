@@ -91,10 +91,10 @@ def model_bytes(nodes: Sequence[Node], initializers: dict[str, np.ndarray],
                 inputs: dict[str, Sequence[int | str]], outputs: dict[str, Sequence[int | str]],
                 name: str = "graph", metadata: dict[str, str] | None = None,
                 opset: int = OPSET) -> bytes:
-    """A serialized ONNX ``ModelProto`` (IR 8, default opset ``opset``) of ``nodes`` in order, with
-    ``initializers`` (float32 or int64 arrays), float32 ``inputs`` / ``outputs`` of the given
-    shapes (an ``int`` per fixed dimension, a name per dynamic one) and ``metadata`` as the
-    model's ``metadata_props``."""
+    """A serialized ONNX ``ModelProto`` (IR 8, the default domain at ``opset``) of ``nodes``
+    in order, with ``initializers`` (float32 or int64 arrays), float32 ``inputs`` /
+    ``outputs`` of the given shapes (an ``int`` per fixed dimension, a name per dynamic one)
+    and ``metadata`` as the model's ``metadata_props``."""
     graph = (b"".join(_bytes(1, _node(node)) for node in nodes) + _bytes(2, name)
              + b"".join(_bytes(5, _tensor(k, v)) for k, v in initializers.items())
              + b"".join(_bytes(11, _value_info(k, v)) for k, v in inputs.items())

@@ -27,7 +27,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from ..imageconv import to_float, to_uint
+from ..enhancers.classical import global_equalization
 
 STEP = 4  # the sample's stride in both directions
 PARTS = 1_000_000  # tail shares are counted in parts per million
@@ -93,11 +93,12 @@ def clipped_share(image: np.ndarray) -> float:
 
 def clip_equalize(image: np.ndarray, clipped: float, start: float) -> np.ndarray:
     """``image`` ``(H, W)`` float32 [0, 1] blended towards its global histogram
-    equalization (``cv2.equalizeHist`` of its 8-bit copy, as ``-m ghe``) with the weight
-    ``(clipped - start) / EQUALIZE_SPAN`` clipped to [0, 1] (``clipped``: the input frame's
-    :func:`clipped_share`); ``image`` itself where the weight is 0."""
+    equalization (:func:`~hdrvo_cli.enhancers.classical.global_equalization`, as ``-m
+    ghe``) with the weight ``(clipped - start) / EQUALIZE_SPAN`` clipped to [0, 1]
+    (``clipped``: the input frame's :func:`clipped_share`); ``image`` itself where the weight
+    is 0."""
     weight = min(max((clipped - start) / EQUALIZE_SPAN, 0.0), 1.0)
     if weight == 0.0:
         return image
-    equalized = to_float(cv2.equalizeHist(to_uint(image, 8)))
+    equalized = global_equalization(image)
     return cv2.addWeighted(image, 1.0 - weight, equalized, weight, 0.0)  # one pass
