@@ -240,6 +240,25 @@ def test_tone_export_equalizes_clipped_frames_like_the_enhancer(tmp_path) -> Non
         assert (np.abs(expected - curved).mean() > 0.01) == (k > 0)  # G-HE where clipped
 
 
+def test_tone_export_applies_one_curve_per_frame_like_the_enhancer(tmp_path) -> None:
+    """A ``spatial`` a caller sets (no shipped profile has one below 1) is in the graph: at 0
+    one curve per frame, broadcast; between, the grid's variation scaled."""
+    from hdrvo_cli.tone.enhancer import ToneEnhancer, tone_enhancer
+    from hdrvo_cli.tone.stream_onnx import stream_onnx
+
+    shipped = tone_enhancer("tone-net-feature")
+    frames = [f * s for f, s in zip(_tone_frames(3, 90, 120), (1.0, 0.9, 0.3), strict=True)]
+    for spatial in (0.0, 0.5):
+        enhancer = ToneEnhancer(shipped.members, shipped.card, profile="feature",
+                                spatial=spatial)
+        path = tmp_path / f"spatial{spatial}.onnx"
+        path.write_bytes(stream_onnx(enhancer))
+        for frame, enhanced in zip(frames, _tone_run(path, frames)[0], strict=True):
+            np.testing.assert_allclose(enhanced, enhancer(frame), atol=1e-5)
+            if spatial == 0.0:
+                assert np.abs(enhanced - shipped(frame)).max() > 1e-3
+
+
 def test_tone_export_bakes_the_profile_in(tmp_path) -> None:
     frames = _tone_frames(1, 60, 80)
     outputs = {}

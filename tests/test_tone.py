@@ -29,6 +29,7 @@ from hdrvo_cli.tone.curve import (
     NOISE_FLOOR,
     VIEW_EPS,
     apply_curve,
+    flat_grid,
     low_view,
     noise_map,
     scaled_view,
@@ -243,6 +244,39 @@ def test_curve_is_monotone_and_keeps_every_edge():
     edge = apply_curve(step, grid)
     assert np.all(edge[:, 64] - edge[:, 63] > 0.05)  # no blur: the step stays one pixel wide
     assert np.abs(np.diff(edge[:, :63], axis=1)).max() < 0.02
+
+
+def test_flat_grid_scales_the_curves_variation_over_the_frame():
+    grid = ToneForward([_random_net(3).arrays()])(low_view(np.full((96, 128), 0.3, np.float32))[0])
+    mean = grid.mean(axis=(1, 2), keepdims=True)
+    assert flat_grid(grid, 1.0) is grid
+    np.testing.assert_allclose(flat_grid(grid, 0.0), mean)
+    assert flat_grid(grid, 0.0).shape == (3, 1, 1)
+    np.testing.assert_allclose(flat_grid(grid, 0.25) - mean, 0.25 * (grid - mean), atol=1e-6)
+    # a (3, 1, 1) grid is one curve for every pixel: the same as that grid spread over cells
+    frame = np.random.default_rng(1).random((50, 70)).astype(np.float32)
+    spread = np.broadcast_to(flat_grid(grid, 0.0), grid.shape).copy()
+    np.testing.assert_allclose(apply_curve(frame, flat_grid(grid, 0.0), 1.3),
+                               apply_curve(frame, spread, 1.3), atol=1e-6)
+
+
+@pytest.mark.parametrize("spatial", [1.0, 0.0])
+def test_spatial_zero_applies_one_curve_per_frame(spatial):
+    """At ``spatial`` 0 a gray level maps to the same output anywhere in the frame, whatever
+    surrounds it; at 1 (every profile as shipped) the curves are local. The running grid
+    (the state) is the network's own either way."""
+    frame = np.full((96, 128), 0.05, np.float32)
+    frame[:, 64:] = 0.8  # a dark half and a bright half, a mid-gray patch in each
+    frame[40:56, 24:40] = frame[40:56, 88:104] = 0.3
+    net = _random_net(3, profiles=True).arrays()
+    enhancer = ToneEnhancer(net, profile="feature", guided=0.0, spatial=spatial)
+    assert ToneEnhancer(net, profile="feature").spatial == 1.0
+    out = enhancer(frame)
+    left, right = out[46:50, 30:34].mean(), out[46:50, 94:98].mean()
+    assert (abs(left - right) < 1e-6) == (spatial == 0.0)
+    enhancer.reset()
+    local = ToneEnhancer(net, profile="feature", guided=0.0)
+    np.testing.assert_array_equal(enhancer.grid(frame), local.grid(frame))
 
 
 def test_noise_map_measures_pixel_noise_not_smooth_content():
@@ -754,3 +788,8 @@ def test_registry_passes_tone_settings_and_refuses_unknown_options():
     assert blurred.settings()["denoise"] == 1.5
     with pytest.raises(HdrvoError, match="no option sigma"):
         create_enhancer("tone-net-direct", sigma=1.0)
+    flat = create_enhancer("tone-net-feature", spatial=0.0)
+    assert flat.settings()["spatial"] == 0.0 and profile.spatial == 1.0
+    assert np.abs(flat(image) - profile(image)).max() > 1e-3
+    with pytest.raises(HdrvoError, match="spatial must be in"):
+        create_enhancer("tone-net-feature", spatial=1.5)

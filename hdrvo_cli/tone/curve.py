@@ -126,16 +126,33 @@ def bound_coefficients(raw: np.ndarray) -> np.ndarray:
     return grid
 
 
+def flat_grid(grid: np.ndarray, spatial: float) -> np.ndarray:
+    """A ``(3, h, w)`` coefficient grid with its variation over the frame scaled by
+    ``spatial`` in [0, 1]: the grid itself at 1, its cells' mean (one curve for the whole
+    frame) as a ``(3, 1, 1)`` grid at 0, ``mean + spatial * (grid - mean)`` between."""
+    if spatial >= 1.0:
+        return grid
+    mean = grid.mean(axis=(1, 2), keepdims=True)
+    return mean if spatial <= 0.0 else mean + np.float32(spatial) * (grid - mean)
+
+
 def apply_curve(image: np.ndarray, grid: np.ndarray, gain: float = 1.0) -> np.ndarray:
     """Apply a ``(3, h, w)`` coefficient grid to an ``(H, W)`` float32 [0, 1] frame scaled by
     ``gain`` -> ``(H, W)`` float32 in (0, 1). The grid is upsampled bilinearly (half-pixel
-    centres, like torch's ``interpolate(align_corners=False)``); every step is one OpenCV
-    call."""
+    centres, like torch's ``interpolate(align_corners=False)``); a ``(3, 1, 1)`` grid is one
+    curve for every pixel. Every step is one OpenCV call."""
     height, width = image.shape
-    beta, gamma, eps = (cv2.resize(g, (width, height), interpolation=cv2.INTER_LINEAR)
-                        for g in grid)
-    z = cv2.multiply(gamma, cv2.log(cv2.scaleAdd(image, gain, eps)))
-    cv2.add(z, beta, dst=z)
-    cv2.exp(cv2.multiply(z, -1.0), dst=z)
+    if grid.shape[1:] == (1, 1):
+        beta, gamma, eps = (float(g[0, 0]) for g in grid)
+        z = cv2.log(cv2.add(cv2.multiply(image, gain), eps))
+        z = cv2.multiply(z, -gamma)
+        cv2.add(z, -beta, dst=z)
+    else:
+        beta, gamma, eps = (cv2.resize(g, (width, height), interpolation=cv2.INTER_LINEAR)
+                            for g in grid)
+        z = cv2.multiply(gamma, cv2.log(cv2.scaleAdd(image, gain, eps)))
+        cv2.add(z, beta, dst=z)
+        cv2.multiply(z, -1.0, dst=z)
+    cv2.exp(z, dst=z)
     cv2.add(z, 1.0, dst=z)
     return cv2.divide(1.0, z)

@@ -18,6 +18,7 @@ from .curve import (
     LOW_W,
     VIEW_CHANNELS,
     apply_curve,
+    flat_grid,
     low_view,
     scaled_view,
     view_parts,
@@ -65,7 +66,7 @@ ADAPTATION = {"direct": 1.0, "balanced": 1.0, "feature": 1.0}
 MAX_COMPENSATION = 32.0  # the most the compensation scales a frame down, and by default up
 # ToneEnhancer's settings that a caller may give by name (create_enhancer("tone-net", ...))
 SETTINGS = ("smoothing", "denoise", "guided", "stretch", "min_gradient", "equalize",
-            "light_change", "adaptation", "max_raise")
+            "light_change", "adaptation", "max_raise", "spatial")
 
 
 class ToneEnhancer(Enhancer):
@@ -102,7 +103,12 @@ class ToneEnhancer(Enhancer):
     default: the profile's, :data:`MIN_GRADIENT`); ``equalize``: the share of clipped
     pixels in the input frame from which the output is blended towards its global histogram
     equalization (:func:`stretch.clip_equalize`; 0: never; default: the profile's,
-    :data:`EQUALIZE`).
+    :data:`EQUALIZE`); ``spatial``: the share in [0, 1] of the curves' variation over the
+    frame that is applied (:func:`curve.flat_grid`; 1, the network's local curves, for every
+    profile as shipped; 0: one curve per frame, the mean of the running grid's cells, which
+    stays the state). With 0 ORB-SLAM3 tracked more of the dark and the ramped slider and of
+    rooms where a light comes on, less of window rooms, and less of fresh held-out sets over
+    all (docs/vo-experiments.md); a caller may set it.
     """
 
     name = NAME
@@ -114,7 +120,8 @@ class ToneEnhancer(Enhancer):
                  denoise: float | None = None, guided: float | None = None,
                  stretch: float | None = None, min_gradient: float | None = None,
                  equalize: float | None = None, light_change: float = LIGHT_CHANGE,
-                 adaptation: float | None = None, max_raise: float = MAX_COMPENSATION) -> None:
+                 adaptation: float | None = None, max_raise: float = MAX_COMPENSATION,
+                 spatial: float = 1.0) -> None:
         if profile is not None and profile not in PROFILES:
             raise HdrvoError(f"unknown tone-net profile '{profile}'; choose one of "
                              f"{', '.join(PROFILES)}")
@@ -157,6 +164,9 @@ class ToneEnhancer(Enhancer):
         if not 1.0 <= self.max_raise <= MAX_COMPENSATION:
             raise HdrvoError(f"tone-net max_raise must be in [1, {MAX_COMPENSATION:g}], got "
                              f"{self.max_raise}")
+        self.spatial = spatial
+        if not 0.0 <= self.spatial <= 1.0:
+            raise HdrvoError(f"tone-net spatial must be in [0, 1], got {self.spatial}")
         self.normalized = exposure_normalized(self.card)
         self._tolerance = (np.full((1, LOW_H, LOW_W), PROFILES[self.profile], np.float32)
                            if self.has_profiles else None)
@@ -231,15 +241,17 @@ class ToneEnhancer(Enhancer):
         return image, self._advance(view, raw + compensation), gain
 
     def grid(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
-        """Advance the state with ``image`` and return the grid applied to it (``noise`` as
-        for :meth:`prefiltered`)."""
+        """Advance the state with ``image`` and return the running grid (the curves applied
+        are its :func:`curve.flat_grid` at :attr:`spatial`; ``noise`` as for
+        :meth:`prefiltered`)."""
         return self._step(image, noise)[1]
 
     def __call__(self, image: np.ndarray, noise: float | None = None) -> np.ndarray:
         """``noise`` as for :meth:`prefiltered`."""
         if image.ndim != 2:
             raise HdrvoError(f"tone-net input must be (H, W) gray, got {image.shape}")
-        return self.finished(apply_curve(*self._step(image, noise)), image)
+        filtered, grid, gain = self._step(image, noise)
+        return self.finished(apply_curve(filtered, flat_grid(grid, self.spatial), gain), image)
 
     def finished(self, curved: np.ndarray, image: np.ndarray) -> np.ndarray:
         """The curved frame ``(H, W)`` float32 [0, 1] after the profile's output maps: the

@@ -4,7 +4,8 @@ One call of the graph is one call of :class:`hdrvo_cli.tone.enhancer.ToneEnhance
 (area-downsampled frame, its log, the noise channel; exposure normalization and the profile's
 noise tolerance where the weights have them), every member's network, the bounded and
 averaged coefficient grid, the running average over frames, and the tone curve at full
-resolution, after the profile's denoising pre-filters and before its output contrast maps
+resolution (one curve for the frame where the enhancer's ``spatial`` is 0), after the
+profile's denoising pre-filters and before its output contrast maps
 (:mod:`hdrvo_cli.tone.stretch`: the stretch, the gain for flat frames, the equalization of
 clipped frames) where it has them.
 Inputs and outputs:
@@ -287,6 +288,20 @@ def _compensation(g: _Graph, raw: str, started: str, adaptation: float,
     return g.op("Mul", started, decayed)
 
 
+def _applied_grid(g: _Graph, grid: str, spatial: float, height: str, width: str) -> str:
+    """The coefficients applied to each pixel, as :func:`curve.flat_grid` at ``spatial`` then
+    :func:`curve.apply_curve` take ``grid`` ``(1, 3, GRID_H, GRID_W)``: upsampled to
+    ``(1, 3, H, W)``, or ``(1, 3, 1, 1)`` (one curve, broadcast) at ``spatial`` 0."""
+    if spatial < 1.0:
+        mean = g.op("ReduceMean", grid, axes=[2, 3], keepdims=1)
+        if spatial <= 0.0:
+            return mean
+        grid = g.op("Add", mean, g.op("Mul", g.op("Sub", grid, mean),
+                                      g.const("spatial", spatial)))
+    return g.op("MatMul", g.op("MatMul", _linear_weights(g, height, GRID_H), grid),
+                g.op("Transpose", _linear_weights(g, width, GRID_W), perm=[1, 0]))
+
+
 def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) -> bytes:
     """The ONNX model of one streaming step of ``enhancer`` (its members, profile, exposure
     normalization, pre-filter and smoothing; see the module docstring), with ``metadata`` as
@@ -349,8 +364,7 @@ def stream_onnx(enhancer: ToneEnhancer, metadata: dict[str, str] | None = None) 
     g.op("Concat", grid, g.op("Expand", level, cells), g.op("Expand", compensation, cells),
          axis=1, out="state_out")
 
-    up = g.op("MatMul", g.op("MatMul", _linear_weights(g, height, GRID_H), grid),
-              g.op("Transpose", _linear_weights(g, width, GRID_W), perm=[1, 0]))
+    up = _applied_grid(g, grid, enhancer.spatial, height, width)
     beta, gamma, eps = "beta", "gamma", "eps"
     g.nodes.append(Node("Split", [up, g.const("thirds", [1, 1, 1])], [beta, gamma, eps],
                         {"axis": 1}))
@@ -392,5 +406,6 @@ def io_description(enhancer: ToneEnhancer) -> dict:
         "stretch_tail": enhancer.stretch,
         "min_gradient": enhancer.min_gradient,
         "equalize_clipped": enhancer.equalize,
+        "spatial": enhancer.spatial,
         "members": len(enhancer.members),
     }
