@@ -7,9 +7,10 @@ fitted by least squares, and the mean absolute residual is printed in gray level
 A per-pixel map (none, normalize) or one curve per frame leaves about nothing (a crop
 changes a global curve only through what the crop adds or drops); a curve that depends on
 the position in the frame (a local tone curve, CLAHE's tiles) leaves more, and so does a
-camera moving over the scene under it. The frames: four of ``rpg_slider_depth`` and three of
-the synthetic ``low-texture`` row (every 20th from the 10th and the 20th), crops 32 pixels
-smaller than the frame; a source that is absent is skipped with a message.
+camera moving over the scene under it. The frames: four of the VO benchmark's
+``rpg_slider_depth`` row and three of its synthetic ``low-texture`` row
+(``benchmarks/vo_sequences.json``; every 20th from the 10th and the 20th), crops 32 pixels
+smaller than the frame; a row that is absent is skipped with a message.
 
     python benchmarks/shift_residual.py --methods none,clahe,tone-net,tone-net-feature:spatial=0
 
@@ -24,17 +25,14 @@ import argparse
 import functools
 import sys
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
+from output_noise import benchmark_rows, row_images
 
 from hdrvo_cli.enhance import enhancer_options
 from hdrvo_cli.enhancers.registry import create_enhancer
-from hdrvo_cli.frames import open_source
 
-REPO = Path(__file__).resolve().parents[1]
-SOURCES = ((REPO.parent / "shared" / "data" / "rpg_slider_depth", 10, 4),
-           (REPO.parent / "data" / "testseq" / "low-texture", 20, 3))
+ROWS = {"rpg_slider_depth": (10, 4), "low-texture": (20, 3)}  # row: first frame, frames
 MARGIN = 32  # a crop is this many pixels smaller than the frame on each axis
 OFFSETS = (4, 16, 32)
 
@@ -62,15 +60,13 @@ def fresh_enhance(method: str, options: dict, image: np.ndarray) -> np.ndarray:
 
 
 def sample_frames() -> list[np.ndarray]:
-    """The frames the table uses, from the sources present."""
-    frames = []
-    for path, start, count in SOURCES:
-        if not path.is_dir():
-            print(f"skipping {path}: not found", file=sys.stderr)
+    """The frames the table uses, from the rows present."""
+    specs, frames = benchmark_rows(), []
+    for row, (start, count) in ROWS.items():
+        if row not in specs:
+            print(f"skipping {row}: not in this checkout's benchmark rows", file=sys.stderr)
             continue
-        with open_source(path) as source:
-            images = [f.image for f in source]
-        frames += images[start:start + 20 * count:20]
+        frames += row_images(specs[row])[start:start + 20 * count:20]
     return frames
 
 
@@ -80,7 +76,7 @@ def main() -> None:
     args = parser.parse_args()
     frames = sample_frames()
     if not frames:
-        raise SystemExit("no frames: neither source is present")
+        raise SystemExit("no frames: neither row is present")
     print(f"{'method':<30}" + "".join(f"{f'd = {d}':>9}" for d in OFFSETS))
     for method in [m.strip() for m in args.methods.split(",") if m.strip()]:
         name, *settings = method.split(":")
@@ -89,6 +85,7 @@ def main() -> None:
         enhance = functools.partial(fresh_enhance, name, options)
         cells = [np.mean([shift_residual(enhance, f, d) for f in frames]) for d in OFFSETS]
         print(f"{method:<30}" + "".join(f"{c:9.2f}" for c in cells))
+
 
 if __name__ == "__main__":
     main()
